@@ -1,0 +1,261 @@
+"""Axis-angle pairs and rotation vectors (the exponential map of SO(3))."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from ._numerics import (
+    check_broadcast,
+    common_float,
+    float_input,
+    one_minus_cos_over_sq,
+    safe_atan2,
+    safe_norm,
+    sinc,
+)
+from ._quaternion import _canonical, _exp_unit, _log_unit, _normalize, matrix_to_quat
+
+# The axis reported for the identity rotation, where every axis is equally right.
+_IDENTITY_AXIS = (1.0, 0.0, 0.0)
+
+
+def _rodrigues(c, s, one_minus_c, r):
+    """c I + (1 - c) r rᵀ + s S_r, written out (no checks)."""
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    k = one_minus_c
+    return jnp.stack(
+        [
+            jnp.stack([c + k * x * x, k * x * y - s * z, k * x * z + s * y], -1),
+            jnp.stack([k * x * y + s * z, c + k * y * y, k * y * z - s * x], -1),
+            jnp.stack([k * x * z - s * y, k * y * z + s * x, c + k * z * z], -1),
+        ],
+        -2,
+    )
+
+
+def axis_angle_to_matrix(
+    axis: Float[ArrayLike, "*batch 3"],
+    angle: Float[ArrayLike, "*batch"],
+    *,
+    degrees: bool = False,
+) -> Float[Array, "*batch 3 3"]:
+    r"""The rotation by `angle` about `axis` (Rodrigues' formula, as in the notes).
+
+    $$R(\mathbf r, \alpha) = \cos\alpha\, I + (1 - \cos\alpha)\, D_{\mathbf r}
+    + \sin\alpha\, S_{\mathbf r}, \qquad R(\mathbf r, \alpha)\,\mathbf r = \mathbf r,
+    \qquad R(\mathbf r, \alpha) = R(-\mathbf r, -\alpha).$$
+
+    Counter-clockwise (right-handed) about $\mathbf r$, active. The axis is normalised
+    first, so any non-zero length works; a zero axis gives NaN.
+
+    **Arguments:**
+
+    - `axis`: rotation axes, shape `(..., 3)`.
+    - `angle`: angles, shape `(...)`, broadcasting against the batch of `axis`.
+    - `degrees`: whether `angle` is in degrees.
+
+    **Returns:**
+
+    Rotation matrices, shape `(..., 3, 3)`.
+    """
+    axis = float_input("axis_angle_to_matrix", "axis", axis, (3,))
+    angle = float_input("axis_angle_to_matrix", "angle", angle)
+    check_broadcast("axis_angle_to_matrix", ("axis", "angle"), axis.shape[:-1], angle.shape)
+    axis, angle = common_float(axis, angle)
+    if degrees:
+        angle = jnp.deg2rad(angle)
+    r = axis / jnp.sqrt(jnp.sum(axis * axis, -1, keepdims=True))
+    r, angle = jnp.broadcast_arrays(r, angle[..., None])
+    angle = angle[..., 0]
+    half = jnp.sin(0.5 * angle)
+    return _rodrigues(jnp.cos(angle), jnp.sin(angle), 2.0 * half * half, r)
+
+
+def axis_angle_to_quat(
+    axis: Float[ArrayLike, "*batch 3"],
+    angle: Float[ArrayLike, "*batch"],
+    *,
+    degrees: bool = False,
+) -> Float[Array, "*batch 4"]:
+    r"""The canonical quaternion `(w, x, y, z)` of a rotation by `angle` about `axis`.
+
+    $$q = \big(\cos\tfrac\alpha2,\ \sin\tfrac\alpha2\, \mathbf r\big),
+    \qquad \mathbf r = \text{axis} / |\text{axis}|,$$
+
+    then canonicalised ($w \ge 0$). `quat_to_matrix(axis_angle_to_quat(r, a)) ==
+    axis_angle_to_matrix(r, a)`. A zero axis gives NaN.
+
+    **Arguments:**
+
+    - `axis`: rotation axes, shape `(..., 3)`.
+    - `angle`: angles, shape `(...)`.
+    - `degrees`: whether `angle` is in degrees.
+
+    **Returns:**
+
+    Canonical unit quaternions, shape `(..., 4)`.
+    """
+    axis = float_input("axis_angle_to_quat", "axis", axis, (3,))
+    angle = float_input("axis_angle_to_quat", "angle", angle)
+    check_broadcast("axis_angle_to_quat", ("axis", "angle"), axis.shape[:-1], angle.shape)
+    axis, angle = common_float(axis, angle)
+    if degrees:
+        angle = jnp.deg2rad(angle)
+    r = axis / jnp.sqrt(jnp.sum(axis * axis, -1, keepdims=True))
+    half = 0.5 * angle[..., None]
+    r, half = jnp.broadcast_arrays(r, half)
+    return _canonical(jnp.concatenate([jnp.cos(half[..., :1]), jnp.sin(half) * r], -1))
+
+
+def quat_to_axis_angle(
+    q: Float[ArrayLike, "*batch 4"], *, degrees: bool = False
+) -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch"]]:
+    r"""The axis and angle of quaternions `(w, x, y, z)`, with the angle in $[0, \pi]$.
+
+    With $q$ normalised and canonicalised ($w \ge 0$):
+    $\alpha = 2\operatorname{atan2}(|\mathbf q|, q_0)$ and $\mathbf r = \mathbf q / |\mathbf q|$,
+    so that `axis_angle_to_quat(*quat_to_axis_angle(q)) == quat_canonicalize(q / |q|)`.
+    At the identity the axis is `(1, 0, 0)`. At a half-turn ($\alpha = \pi$) the axis has
+    its first non-zero component positive. The zero quaternion gives NaN.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    - `degrees`: whether to return the angle in degrees.
+
+    **Returns:**
+
+    A tuple `(axis, angle)`: unit axes, shape `(..., 3)`, and angles, shape `(...)`.
+    """
+    q = float_input("quat_to_axis_angle", "q", q, (4,))
+    q = _canonical(_normalize(q))
+    v = q[..., 1:]
+    s = safe_norm(v)
+    angle = 2.0 * safe_atan2(s, q[..., 0])
+    pos = (s > 0)[..., None]
+    e1 = jnp.asarray(_IDENTITY_AXIS, q.dtype)
+    axis = jnp.where(pos, v / jnp.where(pos, s[..., None], 1.0), e1)
+    # NaN input must stay NaN, not fall back to the identity axis.
+    axis = jnp.where(jnp.isnan(s)[..., None], jnp.nan, axis)
+    if degrees:
+        angle = jnp.rad2deg(angle)
+    return axis, angle
+
+
+def matrix_to_axis_angle(
+    R: Float[ArrayLike, "*batch 3 3"], *, degrees: bool = False
+) -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch"]]:
+    r"""The axis and angle of rotation matrices, with the angle in $[0, \pi]$.
+
+    `axis_angle_to_matrix(*matrix_to_axis_angle(R)) == R`. At the identity the axis is
+    `(1, 0, 0)`; at a half-turn the axis has its first non-zero component positive.
+    Computed through [`jaxrot.matrix_to_quat`][], which is accurate on every branch.
+
+    **Arguments:**
+
+    - `R`: rotation matrices, shape `(..., 3, 3)`.
+    - `degrees`: whether to return the angle in degrees.
+
+    **Returns:**
+
+    A tuple `(axis, angle)`: unit axes, shape `(..., 3)`, and angles, shape `(...)`.
+    """
+    R = float_input("matrix_to_axis_angle", "R", R, (3, 3))
+    return quat_to_axis_angle(matrix_to_quat(R), degrees=degrees)
+
+
+def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+    r"""The exponential map: the rotation by $|v|$ about $v / |v|$.
+
+    $$\exp(S_v) = I + \frac{\sin\theta}{\theta} S_v + \frac{1 - \cos\theta}{\theta^2} S_v^2,
+    \qquad \theta = |v|,$$
+
+    equal to `axis_angle_to_matrix(v / |v|, |v|)`, and `rotvec_to_matrix(0) == I`. The
+    coefficients switch to Taylor series in $\theta^2$ near 0, so first and second
+    derivatives are finite at $v = 0$ (where $\partial R/\partial v_i = S_{e_i}$).
+
+    **Arguments:**
+
+    - `v`: rotation vectors, shape `(..., 3)`.
+
+    **Returns:**
+
+    Rotation matrices, shape `(..., 3, 3)`.
+    """
+    v = float_input("rotvec_to_matrix", "v", v, (3,))
+    t2 = jnp.sum(v * v, -1)
+    a = sinc(t2)[..., None]
+    b = one_minus_cos_over_sq(t2)[..., None]
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    # I + a S_v + b (v vᵀ - θ² I), written out.
+    c = 1.0 - b[..., 0] * t2
+    a, b = a[..., 0], b[..., 0]
+    return jnp.stack(
+        [
+            jnp.stack([c + b * x * x, b * x * y - a * z, b * x * z + a * y], -1),
+            jnp.stack([b * x * y + a * z, c + b * y * y, b * y * z - a * x], -1),
+            jnp.stack([b * x * z - a * y, b * y * z + a * x, c + b * z * z], -1),
+        ],
+        -2,
+    )
+
+
+def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
+    r"""The canonical quaternion `(w, x, y, z)` of rotation vectors (exp on $S^3$).
+
+    $$q = \Big(\cos\tfrac\theta2,\ \frac{\sin(\theta/2)}{\theta}\, v\Big), \qquad \theta = |v|,$$
+
+    canonicalised ($w \ge 0$, which matters for $|v| > \pi$). Taylor series near 0 keep
+    first and second derivatives finite at $v = 0$.
+
+    **Arguments:**
+
+    - `v`: rotation vectors, shape `(..., 3)`.
+
+    **Returns:**
+
+    Canonical unit quaternions, shape `(..., 4)`.
+    """
+    v = float_input("rotvec_to_quat", "v", v, (3,))
+    return _canonical(_exp_unit(v))
+
+
+def quat_to_rotvec(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
+    r"""The rotation vector (log map) of quaternions `(w, x, y, z)`, with $|v| \in [0, \pi]$.
+
+    With $q$ normalised and canonicalised ($w \ge 0$):
+    $v = 2\operatorname{atan2}(|\mathbf q|, q_0)\, \mathbf q / |\mathbf q|$, so
+    `rotvec_to_quat(quat_to_rotvec(q)) == quat_canonicalize(q / |q|)`. Uses a series near
+    the identity: the gradient there is finite ($\partial v / \partial \mathbf q = 2 I$ at
+    $q = 1$). The zero quaternion gives NaN.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Rotation vectors, shape `(..., 3)`.
+    """
+    q = float_input("quat_to_rotvec", "q", q, (4,))
+    return _log_unit(_canonical(_normalize(q)))
+
+
+def matrix_to_rotvec(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
+    r"""The rotation vector (log map) of rotation matrices, with $|v| \in [0, \pi]$.
+
+    `rotvec_to_matrix(matrix_to_rotvec(R)) == R`; at a half-turn the vector has its first
+    non-zero component positive. Computed through [`jaxrot.matrix_to_quat`][] (accurate at
+    every angle, including near $\pi$) and the series-safe log on $S^3$.
+
+    **Arguments:**
+
+    - `R`: rotation matrices, shape `(..., 3, 3)`.
+
+    **Returns:**
+
+    Rotation vectors, shape `(..., 3)`.
+    """
+    R = float_input("matrix_to_rotvec", "R", R, (3, 3))
+    return _log_unit(matrix_to_quat(R))

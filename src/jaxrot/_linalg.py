@@ -1,0 +1,161 @@
+"""Skew-symmetric and dyadic matrices, orthogonality tests and projection onto SO(n)."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from ._numerics import check_broadcast, check_shape, default_atol, float_input
+
+
+def skew(x: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+    r"""The skew-symmetric matrix $S_x$ of a 3-vector, the cross product as a matrix.
+
+    $$S_x = \begin{bmatrix} 0 & -z & y \\ z & 0 & -x \\ -y & x & 0 \end{bmatrix},
+    \qquad S_x u = x \times u = -S_u x = S_u^T x, \qquad S_x^T = -S_x.$$
+
+    **Arguments:**
+
+    - `x`: vectors `(x, y, z)`, shape `(..., 3)`.
+
+    **Returns:**
+
+    $S_x$, shape `(..., 3, 3)`.
+    """
+    x = float_input("skew", "x", x, (3,))
+    a, b, c = x[..., 0], x[..., 1], x[..., 2]
+    z = jnp.zeros_like(a)
+    return jnp.stack(
+        [jnp.stack([z, -c, b], -1), jnp.stack([c, z, -a], -1), jnp.stack([-b, a, z], -1)], -2
+    )
+
+
+def vee(S: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
+    r"""The inverse of [`jaxrot.skew`][]: the vector of the antisymmetric part of a matrix.
+
+    $$\operatorname{vee}(S) = \tfrac12 (S_{32} - S_{23},\ S_{13} - S_{31},\ S_{21} - S_{12}),
+    \qquad \operatorname{vee}(S_x) = x.$$
+
+    A matrix that is not exactly skew-symmetric is first projected onto its
+    antisymmetric part $(S - S^T)/2$.
+
+    **Arguments:**
+
+    - `S`: matrices, shape `(..., 3, 3)`.
+
+    **Returns:**
+
+    Vectors, shape `(..., 3)`.
+    """
+    S = float_input("vee", "S", S, (3, 3))
+    return 0.5 * jnp.stack(
+        [S[..., 2, 1] - S[..., 1, 2], S[..., 0, 2] - S[..., 2, 0], S[..., 1, 0] - S[..., 0, 1]],
+        -1,
+    )
+
+
+def dyadic(
+    x: Float[ArrayLike, "*batch n"], u: Float[ArrayLike, "*batch n"] | None = None
+) -> Float[Array, "*batch n n"]:
+    r"""The dyadic (outer) product $x u^T$; with `u=None`, the notes' $D_x = x x^T$.
+
+    $$(x u^T)_{ij} = x_i u_j, \qquad D_x^T = D_x, \qquad D_x^2 = D_x \text{ for } \|x\| = 1.$$
+
+    **Arguments:**
+
+    - `x`: vectors, shape `(..., n)`.
+    - `u`: vectors, shape `(..., n)`, broadcasting against `x`; defaults to `x`.
+
+    **Returns:**
+
+    Matrices, shape `(..., n, n)`.
+    """
+    x = float_input("dyadic", "x", x)
+    if x.ndim < 1:
+        raise ValueError("dyadic: argument `x` must have shape (..., n), got ()")
+    if u is None:
+        u = x
+    else:
+        u = float_input("dyadic", "u", u)
+        check_shape("dyadic", "u", u, (x.shape[-1],))
+        check_broadcast("dyadic", ("x", "u"), x.shape[:-1], u.shape[:-1])
+    return x[..., :, None] * u[..., None, :]
+
+
+def _check_square(fn: str, name: str, M):
+    if M.ndim < 2 or M.shape[-1] != M.shape[-2]:
+        shape = "(" + ", ".join(str(s) for s in M.shape) + ")"
+        raise ValueError(f"{fn}: argument `{name}` must have shape (..., n, n), got {shape}")
+
+
+def is_orthogonal(
+    M: Float[ArrayLike, "*batch n n"], *, atol: float | None = None
+) -> Bool[Array, "*batch"]:
+    r"""Whether $M^T M = I$, entrywise within `atol`.
+
+    The notes' reflection $T_\alpha$ is orthogonal ($T_\alpha^T T_\alpha = I$) but
+    not a rotation ($\det T_\alpha = -1$); see [`jaxrot.is_rotation`][].
+
+    **Arguments:**
+
+    - `M`: square matrices, shape `(..., n, n)`.
+    - `atol`: absolute tolerance; defaults to `1e-5` for float32 and `1e-10` for float64.
+
+    **Returns:**
+
+    Booleans, shape `(...)`. NaN entries give `False`.
+    """
+    M = float_input("is_orthogonal", "M", M)
+    _check_square("is_orthogonal", "M", M)
+    atol = default_atol(M.dtype) if atol is None else atol
+    err = jnp.swapaxes(M, -1, -2) @ M - jnp.eye(M.shape[-1], dtype=M.dtype)
+    return jnp.all(jnp.abs(err) <= atol, axis=(-2, -1))
+
+
+def is_rotation(
+    M: Float[ArrayLike, "*batch n n"], *, atol: float | None = None
+) -> Bool[Array, "*batch"]:
+    r"""Whether $M \in SO(n)$: orthogonal ($M^T M = I$) with $\det M = +1$, within `atol`.
+
+    **Arguments:**
+
+    - `M`: square matrices, shape `(..., n, n)`.
+    - `atol`: absolute tolerance; defaults to `1e-5` for float32 and `1e-10` for float64.
+
+    **Returns:**
+
+    Booleans, shape `(...)`.
+    """
+    M = float_input("is_rotation", "M", M)
+    _check_square("is_rotation", "M", M)
+    atol = default_atol(M.dtype) if atol is None else atol
+    det = jnp.linalg.det(M)
+    return is_orthogonal(M, atol=atol) & (jnp.abs(det - 1.0) <= atol * M.shape[-1])
+
+
+def project_to_rotation(M: Float[ArrayLike, "*batch n n"]) -> Float[Array, "*batch n n"]:
+    r"""The rotation nearest to `M` in the Frobenius norm.
+
+    With the SVD $M = U \Sigma V^T$, the answer is $U \operatorname{diag}(1, \dots, 1, d) V^T$
+    with $d = \det(U V^T)$: the sign fix flips the least significant direction so that the
+    result never contains a reflection (Kabsch 1976; Higham 1986). For $M \in SO(n)$ the
+    result is $M$.
+
+    **Arguments:**
+
+    - `M`: square matrices, shape `(..., n, n)`.
+
+    **Returns:**
+
+    Rotation matrices, shape `(..., n, n)`.
+    """
+    M = float_input("project_to_rotation", "M", M)
+    _check_square("project_to_rotation", "M", M)
+    U, _, Vt = jnp.linalg.svd(M, full_matrices=False)
+    d = jnp.sign(jnp.linalg.det(U @ Vt))
+    # sign(0) only happens for NaN-free singular input; treat it as +1.
+    d = jnp.where(d == 0, 1.0, d)
+    scale = jnp.concatenate(
+        [jnp.ones(M.shape[:-2] + (M.shape[-1] - 1,), M.dtype), d[..., None]], axis=-1
+    )
+    return (U * scale[..., None, :]) @ Vt

@@ -1,0 +1,570 @@
+"""Quaternions `(w, x, y, z)`, scalar first, as rotations: algebra and the matrix form."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
+
+from ._numerics import (
+    atan_ratio,
+    check_broadcast,
+    check_shape,
+    common_float,
+    cos_half,
+    float_input,
+    safe_atan2,
+    safe_norm,
+    sinc_half,
+)
+
+
+def _quat(fn: str, name: str, q):
+    return float_input(fn, name, q, (4,))
+
+
+def _parts(q):
+    return q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+
+
+def _hamilton(q, r):
+    """The notes' product q·r, no checks (broadcasts like jnp arithmetic)."""
+    q0, q1, q2, q3 = _parts(q)
+    r0, r1, r2, r3 = _parts(r)
+    return jnp.stack(
+        [
+            q0 * r0 - q1 * r1 - q2 * r2 - q3 * r3,
+            r0 * q1 + q0 * r1 + q2 * r3 - q3 * r2,
+            r0 * q2 + q0 * r2 + q3 * r1 - q1 * r3,
+            r0 * q3 + q0 * r3 + q1 * r2 - q2 * r1,
+        ],
+        -1,
+    )
+
+
+def _conj(q):
+    return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
+
+
+def _normalize(q):
+    # Zero has no direction: 0/0 gives NaN on purpose.
+    return q / jnp.sqrt(jnp.sum(q * q, axis=-1, keepdims=True))
+
+
+def _canonical(q):
+    w, x, y, z = _parts(q)
+    s = jnp.where(
+        w != 0,
+        jnp.sign(w),
+        jnp.where(x != 0, jnp.sign(x), jnp.where(y != 0, jnp.sign(y), jnp.sign(z))),
+    )
+    s = jnp.where(s == 0, 1.0, s)
+    return q * s[..., None]
+
+
+def quat_multiply(
+    q: Float[ArrayLike, "*batch 4"], r: Float[ArrayLike, "*batch 4"]
+) -> Float[Array, "*batch 4"]:
+    r"""The Hamilton product $q \cdot r$ of quaternions `(w, x, y, z)`.
+
+    $$q \cdot r = \begin{bmatrix} q_0 r_0 - \mathbf q^T \mathbf r \\
+    r_0 \mathbf q + q_0 \mathbf r + \mathbf q \times \mathbf r \end{bmatrix}
+    = T_q\, r = \hat T_r\, q.$$
+
+    As rotations, `quat_multiply(r, q)` is "first `q`, then `r`":
+    `quat_to_matrix(quat_multiply(r, q)) == quat_to_matrix(r) @ quat_to_matrix(q)`.
+    The table $ij = k$, $jk = i$, $ki = j$, $i^2 = j^2 = k^2 = -1$ holds.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    - `r`: quaternions `(w, x, y, z)`, shape `(..., 4)`, broadcasting against `q`.
+
+    **Returns:**
+
+    The product, shape `(..., 4)` (not normalised or canonicalised).
+    """
+    q = _quat("quat_multiply", "q", q)
+    r = _quat("quat_multiply", "r", r)
+    check_broadcast("quat_multiply", ("q", "r"), q.shape[:-1], r.shape[:-1])
+    q, r = common_float(q, r)
+    return _hamilton(q, r)
+
+
+def quat_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    r"""The conjugate $q^* = (q_0, -\mathbf q)$ of quaternions `(w, x, y, z)`.
+
+    $(r q)^* = q^* r^*$, and for unit $q$, $q^* = q^{-1}$ is the inverse rotation.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Shape `(..., 4)`.
+    """
+    return _conj(_quat("quat_conjugate", "q", q))
+
+
+def quat_norm(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch"]:
+    r"""The norm $|q| = \sqrt{q_0^2 + q_1^2 + q_2^2 + q_3^2}$ of quaternions `(w, x, y, z)`.
+
+    Its gradient at $q = 0$ is 0 rather than NaN.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Norms, shape `(...)`.
+    """
+    return safe_norm(_quat("quat_norm", "q", q))
+
+
+def quat_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    r"""The unit quaternion $q / |q|$, the same rotation as $q$ ($q \cong s q$ for $s \ne 0$).
+
+    The zero quaternion has no direction and gives NaN.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Unit quaternions, shape `(..., 4)`; the sign is kept (see
+    [`jaxrot.quat_canonicalize`][]).
+    """
+    return _normalize(_quat("quat_normalize", "q", q))
+
+
+def quat_inverse(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    r"""The inverse $q^{-1} = q^* / |q|^2$, so that $q q^{-1} = q^{-1} q = 1$.
+
+    $(r q)^{-1} = q^{-1} r^{-1}$. The zero quaternion has no inverse and gives NaN.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Shape `(..., 4)`.
+    """
+    q = _quat("quat_inverse", "q", q)
+    return _conj(q) / jnp.sum(q * q, axis=-1, keepdims=True)
+
+
+def quat_identity(shape: tuple[int, ...] = (), dtype=None) -> Float[Array, "*shape 4"]:
+    r"""The identity rotation $1 = (1, 0, 0, 0)$ in `(w, x, y, z)` order.
+
+    **Arguments:**
+
+    - `shape`: batch shape.
+    - `dtype`: float dtype; defaults to JAX's default float (float32, or float64 with x64).
+
+    **Returns:**
+
+    Shape `(*shape, 4)`.
+    """
+    if isinstance(shape, int):
+        shape = (shape,)
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    one = jnp.zeros(tuple(shape) + (4,), dtype)
+    return one.at[..., 0].set(1)
+
+
+def quat_left_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 4"]:
+    r"""The notes' $T_q$: left multiplication by $q$ as a matrix, $q \cdot r = T_q\, r$.
+
+    $$T_q = \begin{bmatrix} q_0 & -\mathbf q^T \\ \mathbf q & q_0 I + S_{\mathbf q} \end{bmatrix}
+    = \begin{bmatrix} q_0 & -q_1 & -q_2 & -q_3 \\ q_1 & q_0 & -q_3 & q_2 \\
+    q_2 & q_3 & q_0 & -q_1 \\ q_3 & -q_2 & q_1 & q_0 \end{bmatrix}.$$
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Matrices, shape `(..., 4, 4)`.
+    """
+    q0, q1, q2, q3 = _parts(_quat("quat_left_matrix", "q", q))
+    return jnp.stack(
+        [
+            jnp.stack([q0, -q1, -q2, -q3], -1),
+            jnp.stack([q1, q0, -q3, q2], -1),
+            jnp.stack([q2, q3, q0, -q1], -1),
+            jnp.stack([q3, -q2, q1, q0], -1),
+        ],
+        -2,
+    )
+
+
+def quat_right_matrix(r: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 4"]:
+    r"""The notes' $\hat T_r$: right multiplication by $r$ as a matrix, $q \cdot r = \hat T_r\, q$.
+
+    $$\hat T_r = \begin{bmatrix} r_0 & -\mathbf r^T \\ \mathbf r & r_0 I - S_{\mathbf r}
+    \end{bmatrix} = \begin{bmatrix} r_0 & -r_1 & -r_2 & -r_3 \\ r_1 & r_0 & r_3 & -r_2 \\
+    r_2 & -r_3 & r_0 & r_1 \\ r_3 & r_2 & -r_1 & r_0 \end{bmatrix}.$$
+
+    **Arguments:**
+
+    - `r`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Matrices, shape `(..., 4, 4)`.
+    """
+    r0, r1, r2, r3 = _parts(_quat("quat_right_matrix", "r", r))
+    return jnp.stack(
+        [
+            jnp.stack([r0, -r1, -r2, -r3], -1),
+            jnp.stack([r1, r0, r3, -r2], -1),
+            jnp.stack([r2, -r3, r0, r1], -1),
+            jnp.stack([r3, r2, -r1, r0], -1),
+        ],
+        -2,
+    )
+
+
+def _cross(a, b):
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
+def quat_rotate(
+    q: Float[ArrayLike, "*batch 4"], v: Float[ArrayLike, "*batch 3"]
+) -> Float[Array, "*batch 3"]:
+    r"""Rotate vectors by quaternions: the vector part of $q\, p\, q^{-1}$ with $p = (0, v)$.
+
+    $$q\, p\, q^{-1} = (0,\ R(q)\, v), \qquad
+    R(q)\, v = v + \frac{2}{|q|^2}\big(q_0\, \mathbf q \times v
+    + \mathbf q \times (\mathbf q \times v)\big),$$
+
+    so `quat_rotate(q, v) == quat_to_matrix(q) @ v`; non-unit `q` is allowed
+    (its norm cancels) and the zero quaternion gives NaN.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    - `v`: vectors, shape `(..., 3)`, broadcasting against `q`.
+
+    **Returns:**
+
+    Rotated vectors, shape `(..., 3)`.
+    """
+    q = _quat("quat_rotate", "q", q)
+    v = float_input("quat_rotate", "v", v, (3,))
+    check_broadcast("quat_rotate", ("q", "v"), q.shape[:-1], v.shape[:-1])
+    q, v = common_float(q, v)
+    w, u = q[..., :1], q[..., 1:]
+    n2 = jnp.sum(q * q, axis=-1, keepdims=True)
+    uv = _cross(u, v)
+    return v + (2.0 / n2) * (w * uv + _cross(u, uv))
+
+
+def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"]:
+    r"""The rotation matrix of quaternions `(w, x, y, z)` (the notes' matrix form).
+
+    $$R(q) = \frac{1}{|q|^2}\left\{\mathbf q \mathbf q^T + (q_0 I + S_{\mathbf q})^2\right\}
+    = \frac{1}{|q|^2}\begin{bmatrix}
+    q_0^2 + q_1^2 - q_2^2 - q_3^2 & 2(q_1 q_2 - q_0 q_3) & 2(q_1 q_3 + q_0 q_2) \\
+    2(q_2 q_1 + q_0 q_3) & q_0^2 - q_1^2 + q_2^2 - q_3^2 & 2(q_2 q_3 - q_0 q_1) \\
+    2(q_3 q_1 - q_0 q_2) & 2(q_3 q_2 + q_0 q_1) & q_0^2 - q_1^2 - q_2^2 + q_3^2
+    \end{bmatrix}.$$
+
+    Active: `quat_to_matrix(q) @ v` is the vector part of $q (0, v) q^{-1}$. Because of
+    the $1/|q|^2$, `q` and `s * q` give the same matrix for any $s \ne 0$ (so `q` and `-q`
+    do: the double cover); the zero quaternion gives NaN.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Rotation matrices, shape `(..., 3, 3)`.
+    """
+    q = _quat("quat_to_matrix", "q", q)
+    w, x, y, z = _parts(q)
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    xx, yy, zz = s * x * x, s * y * y, s * z * z
+    xy, xz, yz = s * x * y, s * x * z, s * y * z
+    wx, wy, wz = s * w * x, s * w * y, s * w * z
+    return jnp.stack(
+        [
+            jnp.stack([1.0 - (yy + zz), xy - wz, xz + wy], -1),
+            jnp.stack([xy + wz, 1.0 - (xx + zz), yz - wx], -1),
+            jnp.stack([xz - wy, yz + wx, 1.0 - (xx + yy)], -1),
+        ],
+        -2,
+    )
+
+
+def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"]:
+    r"""The canonical unit quaternion `(w, x, y, z)` of rotation matrices.
+
+    `quat_to_matrix(matrix_to_quat(R)) == R` for $R \in SO(3)$, and the result is
+    canonical: $w \ge 0$, and when $w = 0$ the first non-zero component is positive.
+
+    Shepperd's method (Shepperd 1978): each of the four vectors
+    $4 q_i\, q$ can be read off $R$ without square roots, e.g.
+    $4 q_0 q = (1 + \operatorname{tr} R,\ R_{32} - R_{23},\ R_{13} - R_{31},\ R_{21} - R_{12})$;
+    the one with the largest $4 q_i^2$ (at least 1) is normalised. This is branch-free
+    (a select, no boolean indexing), never takes the square root of a negative number, and
+    is accurate on every branch, including half-turns. A matrix that is not exactly
+    orthogonal gives a nearby rotation; use [`jaxrot.project_to_rotation`][] first if it is
+    far from one.
+
+    **Arguments:**
+
+    - `R`: rotation matrices, shape `(..., 3, 3)`.
+
+    **Returns:**
+
+    Canonical unit quaternions, shape `(..., 4)`.
+    """
+    R = float_input("matrix_to_quat", "R", R, (3, 3))
+    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
+    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
+    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    tr = r00 + r11 + r22
+    c0 = jnp.stack([1.0 + tr, r21 - r12, r02 - r20, r10 - r01], -1)
+    c1 = jnp.stack([r21 - r12, 1.0 + r00 - r11 - r22, r01 + r10, r02 + r20], -1)
+    c2 = jnp.stack([r02 - r20, r01 + r10, 1.0 - r00 + r11 - r22, r12 + r21], -1)
+    c3 = jnp.stack([r10 - r01, r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22], -1)
+    k = jnp.argmax(jnp.stack([tr, r00, r11, r22], -1), axis=-1)[..., None]
+    v = jnp.where(k == 0, c0, jnp.where(k == 1, c1, jnp.where(k == 2, c2, c3)))
+    return _canonical(_normalize(v))
+
+
+def quat_canonicalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    r"""Pick the canonical sign of quaternions `(w, x, y, z)`: $w > 0$, or, when $w = 0$,
+    the first non-zero component positive.
+
+    $q$ and $-q$ are the same rotation (the double cover); this picks one of them. The
+    norm is kept: `quat_canonicalize(q) == s * q` with $s = \pm 1$.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Shape `(..., 4)`.
+    """
+    return _canonical(_quat("quat_canonicalize", "q", q))
+
+
+def quat_to_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    r"""Reorder scalar-first `(w, x, y, z)` into scalar-last `(x, y, z, w)` (SciPy, ROS).
+
+    `quat_from_xyzw(quat_to_xyzw(q)) == q`.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Quaternions `(x, y, z, w)`, shape `(..., 4)`.
+    """
+    q = _quat("quat_to_xyzw", "q", q)
+    return jnp.concatenate([q[..., 1:], q[..., :1]], -1)
+
+
+def quat_from_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    r"""Reorder scalar-last `(x, y, z, w)` (SciPy, ROS) into scalar-first `(w, x, y, z)`.
+
+    `quat_from_xyzw(Rotation.as_quat())` is jaxrot's quaternion of a SciPy rotation.
+
+    **Arguments:**
+
+    - `q`: quaternions `(x, y, z, w)`, shape `(..., 4)`.
+
+    **Returns:**
+
+    Quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    """
+    q = _quat("quat_from_xyzw", "q", q)
+    return jnp.concatenate([q[..., 3:], q[..., :3]], -1)
+
+
+def _log_unit(q):
+    """Rotation vector of a unit quaternion with w >= 0 (no checks)."""
+    w, v = q[..., 0], q[..., 1:]
+    s2 = jnp.sum(v * v, axis=-1)
+    return v * atan_ratio(s2, w)[..., None]
+
+
+def _exp_unit(v):
+    """Unit quaternion of a rotation vector (no checks)."""
+    t2 = jnp.sum(v * v, axis=-1)
+    return jnp.concatenate([cos_half(t2)[..., None], v * sinc_half(t2)[..., None]], -1)
+
+
+def quat_slerp(
+    q0: Float[ArrayLike, "*batch 4"],
+    q1: Float[ArrayLike, "*batch 4"],
+    t: Float[ArrayLike, "*batch"],
+) -> Float[Array, "*batch 4"]:
+    r"""Spherical linear interpolation between rotations, along the shortest arc.
+
+    $$\operatorname{slerp}(q_0, q_1, t) = q_0 \cdot \exp\!\big(t \log(q_0^{-1} q_1)\big),$$
+
+    with the sign of $q_1$ chosen so that $q_0 \cdot q_1 \ge 0$ (the short way round).
+    The rotation angle from $q_0$ grows linearly in $t$. Inputs are normalised first;
+    `t` may lie outside $[0, 1]$ (extrapolation). `slerp(q0, q1, 0) == q0 / |q0|`; the
+    result is not canonicalised, so that it is continuous in `t`. Gradients are finite
+    for $q_0 = q_1$.
+
+    **Arguments:**
+
+    - `q0`: start quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    - `q1`: end quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    - `t`: interpolation parameters, shape `(...)`.
+
+    **Returns:**
+
+    Unit quaternions, shape `(..., 4)`; all three arguments broadcast.
+    """
+    q0 = _quat("quat_slerp", "q0", q0)
+    q1 = _quat("quat_slerp", "q1", q1)
+    t = float_input("quat_slerp", "t", t)
+    check_broadcast("quat_slerp", ("q0", "q1", "t"), q0.shape[:-1], q1.shape[:-1], t.shape)
+    q0, q1, t = common_float(q0, q1, t)
+    q0, q1 = _normalize(q0), _normalize(q1)
+    d = _hamilton(_conj(q0), q1)
+    d = jnp.where(d[..., :1] < 0, -d, d)
+    return _hamilton(q0, _exp_unit(t[..., None] * _log_unit(d)))
+
+
+def quat_random(
+    key: PRNGKeyArray, shape: tuple[int, ...] = (), dtype=None
+) -> Float[Array, "*shape 4"]:
+    r"""Random rotations, uniform on SO(3) (Haar measure), as canonical quaternions.
+
+    A standard normal 4-vector, normalised, is uniform on $S^3$ (Muller 1959;
+    Marsaglia 1972); $S^3 \to SO(3)$ carries that to the Haar measure.
+
+    **Arguments:**
+
+    - `key`: a JAX PRNG key.
+    - `shape`: batch shape.
+    - `dtype`: float dtype; defaults to JAX's default float.
+
+    **Returns:**
+
+    Canonical unit quaternions `(w, x, y, z)`, shape `(*shape, 4)`.
+    """
+    if isinstance(shape, int):
+        shape = (shape,)
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    g = jax.random.normal(key, tuple(shape) + (4,), dtype)
+    return _canonical(_normalize(g))
+
+
+def quat_distance(
+    q: Float[ArrayLike, "*batch 4"], r: Float[ArrayLike, "*batch 4"]
+) -> Float[Array, "*batch"]:
+    r"""The geodesic angle between two rotations, in $[0, \pi]$.
+
+    $$d(q, r) = 2 \operatorname{atan2}\big(|\operatorname{vec}(q^{-1} r)|,
+    |\operatorname{scalar}(q^{-1} r)|\big),$$
+
+    the angle of the rotation that takes $q$ to $r$. Insensitive to the sign of either
+    quaternion; accurate for tiny angles (no arccos); the gradient at $q = r$ is 0.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    - `r`: quaternions `(w, x, y, z)`, shape `(..., 4)`, broadcasting against `q`.
+
+    **Returns:**
+
+    Angles in radians, shape `(...)`.
+    """
+    q = _quat("quat_distance", "q", q)
+    r = _quat("quat_distance", "r", r)
+    check_broadcast("quat_distance", ("q", "r"), q.shape[:-1], r.shape[:-1])
+    q, r = common_float(q, r)
+    d = _hamilton(_conj(_normalize(q)), _normalize(r))
+    return 2.0 * safe_atan2(safe_norm(d[..., 1:]), jnp.abs(d[..., 0]))
+
+
+def matrix_distance(
+    R1: Float[ArrayLike, "*batch 3 3"], R2: Float[ArrayLike, "*batch 3 3"]
+) -> Float[Array, "*batch"]:
+    r"""The geodesic angle between two rotation matrices, in $[0, \pi]$.
+
+    With $R = R_1^T R_2$: $\sin\theta = |\operatorname{vee}(R)|$ and
+    $\cos\theta = (\operatorname{tr} R - 1)/2$, so
+    $\theta = \operatorname{atan2}(\sin\theta, \cos\theta)$. Unlike
+    $\arccos((\operatorname{tr} R - 1)/2)$ this is accurate for small angles and
+    near $\pi$, and its gradient at $R_1 = R_2$ is 0 instead of NaN.
+
+    **Arguments:**
+
+    - `R1`: rotation matrices, shape `(..., 3, 3)`.
+    - `R2`: rotation matrices, shape `(..., 3, 3)`, broadcasting against `R1`.
+
+    **Returns:**
+
+    Angles in radians, shape `(...)`.
+    """
+    R1 = float_input("matrix_distance", "R1", R1, (3, 3))
+    R2 = float_input("matrix_distance", "R2", R2, (3, 3))
+    check_broadcast("matrix_distance", ("R1", "R2"), R1.shape[:-2], R2.shape[:-2])
+    R1, R2 = common_float(R1, R2)
+    R = jnp.swapaxes(R1, -1, -2) @ R2
+    s = 0.5 * jnp.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        -1,
+    )
+    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
+    return safe_atan2(safe_norm(s), c)
+
+
+def quat_mean(
+    q: Float[ArrayLike, "*batch N 4"], weights: Float[ArrayLike, "*batch N"] | None = None
+) -> Float[Array, "*batch 4"]:
+    r"""The chordal L2 mean of rotations over axis `-2` (Markley et al. 2007).
+
+    $$\bar q = \arg\max_{|q| = 1} q^T M q, \qquad M = \sum_i w_i\, \hat q_i \hat q_i^T,$$
+
+    the eigenvector of the largest eigenvalue of $M$, where $\hat q_i = q_i/|q_i|$.
+    It minimises $\sum_i w_i \|R(q) - R(q_i)\|_F^2$ and is blind to the signs of the
+    $q_i$ (double cover). With two equally weighted opposite rotations the mean is not
+    unique and an arbitrary maximiser is returned.
+
+    **Arguments:**
+
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., N, 4)`.
+    - `weights`: non-negative weights, shape `(..., N)`; defaults to equal weights.
+
+    **Returns:**
+
+    The canonical unit mean quaternion, shape `(..., 4)`.
+    """
+    q = _quat("quat_mean", "q", q)
+    if q.ndim < 2:
+        raise ValueError(
+            f"quat_mean: argument `q` must have shape (..., N, 4), got {tuple(q.shape)}"
+        )
+    q = _normalize(q)
+    if weights is None:
+        weights = jnp.ones(q.shape[:-1], q.dtype)
+    else:
+        weights = float_input("quat_mean", "weights", weights)
+        if weights.ndim < 1:
+            raise ValueError("quat_mean: argument `weights` must have shape (..., N), got ()")
+        check_shape("quat_mean", "weights", weights, (q.shape[-2],))
+        check_broadcast("quat_mean", ("q", "weights"), q.shape[:-2], weights.shape[:-1])
+        q, weights = common_float(q, weights)
+    M = jnp.einsum("...n,...ni,...nj->...ij", weights, q, q)
+    _, vecs = jnp.linalg.eigh(M)
+    return _canonical(vecs[..., :, -1])

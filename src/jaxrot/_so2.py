@@ -1,0 +1,113 @@
+"""Rotations and reflections of the plane, SO(2) and O(2), and their link to complex numbers."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Complex, Float
+
+from ._numerics import float_input
+
+
+def _mat2(a, b, c, d):
+    return jnp.stack([jnp.stack([a, b], -1), jnp.stack([c, d], -1)], -2)
+
+
+def so2_matrix(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+    r"""The plane rotation $R_\alpha$ (counter-clockwise by `alpha`, active: $x' = R_\alpha x$).
+
+    $$R_\alpha = \begin{bmatrix} \cos\alpha & -\sin\alpha \\ \sin\alpha & \cos\alpha \end{bmatrix},
+    \qquad R_\alpha^{-1} = R_\alpha^T = R_{-\alpha}, \qquad R_{90^\circ} e_1 = e_2.$$
+
+    **Arguments:**
+
+    - `alpha`: angles in radians, shape `(...)`.
+
+    **Returns:**
+
+    Matrices, shape `(..., 2, 2)`.
+    """
+    alpha = float_input("so2_matrix", "alpha", alpha)
+    c, s = jnp.cos(alpha), jnp.sin(alpha)
+    return _mat2(c, -s, s, c)
+
+
+def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
+    r"""The angle of a plane rotation: `so2_angle(so2_matrix(a)) == a` for $a \in (-\pi, \pi]$.
+
+    $$\alpha = \operatorname{atan2}(R_{21}, R_{11}).$$
+
+    **Arguments:**
+
+    - `R`: rotation matrices, shape `(..., 2, 2)`.
+
+    **Returns:**
+
+    Angles in $(-\pi, \pi]$, shape `(...)`.
+    """
+    R = float_input("so2_angle", "R", R, (2, 2))
+    return jnp.arctan2(R[..., 1, 0], R[..., 0, 0])
+
+
+def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+    r"""The notes' reflection $T_\alpha$: orthogonal, but $\det T_\alpha = -1$.
+
+    $$T_\alpha = \begin{bmatrix} \cos\alpha & \sin\alpha \\ \sin\alpha & -\cos\alpha \end{bmatrix}
+    = R_\alpha \operatorname{diag}(1, -1),$$
+
+    the reflection across the line at angle $\alpha/2$; $T_\alpha^2 = I$.
+
+    **Arguments:**
+
+    - `alpha`: angles in radians, shape `(...)`.
+
+    **Returns:**
+
+    Matrices, shape `(..., 2, 2)`.
+    """
+    alpha = float_input("so2_reflection", "alpha", alpha)
+    c, s = jnp.cos(alpha), jnp.sin(alpha)
+    return _mat2(c, s, s, -c)
+
+
+def so2_from_complex(z: Complex[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+    r"""The matrix of multiplication by $z = a + ib$: $aI + S_b$.
+
+    $$z w \leftrightarrow (aI + S_b) \begin{bmatrix} c \\ d \end{bmatrix}
+    = \begin{bmatrix} a & -b \\ b & a \end{bmatrix} \begin{bmatrix} c \\ d \end{bmatrix}
+    \quad (w = c + id).$$
+
+    For $|z| = 1$ this is the rotation $R_{\arg z}$; otherwise a rotation times $|z|$.
+
+    **Arguments:**
+
+    - `z`: complex numbers (real input is taken as `a + 0i`), shape `(...)`.
+
+    **Returns:**
+
+    Real matrices, shape `(..., 2, 2)`; complex64 gives float32, complex128 float64.
+    """
+    z = jnp.asarray(z)
+    if not jnp.issubdtype(z.dtype, jnp.complexfloating):
+        z = float_input("so2_from_complex", "z", z)
+        a, b = z, jnp.zeros_like(z)
+    else:
+        a, b = jnp.real(z), jnp.imag(z)
+    return _mat2(a, -b, b, a)
+
+
+def so2_to_complex(R: Float[ArrayLike, "*batch 2 2"]) -> Complex[Array, "*batch"]:
+    r"""The complex number $a + ib$ of a matrix $aI + S_b$: $R_{11} + i R_{21}$.
+
+    `so2_to_complex(so2_matrix(t)) == exp(i t)`; the inverse of [`jaxrot.so2_from_complex`][].
+
+    **Arguments:**
+
+    - `R`: matrices, shape `(..., 2, 2)`.
+
+    **Returns:**
+
+    Complex numbers, shape `(...)` (complex64 from float32, complex128 from float64).
+    """
+    R = float_input("so2_to_complex", "R", R, (2, 2))
+    return jax.lax.complex(R[..., 0, 0], R[..., 1, 0])
