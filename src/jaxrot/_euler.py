@@ -227,7 +227,8 @@ def euler_variants(
 
     - `[..., 0, :, :]` $= R(\omega, \varphi, \kappa) = R_3(\kappa) R_2(\varphi) R_1(\omega)$:
       fixed axes, object rotated; `euler_to_matrix(a, "xyz")`.
-    - `[..., 1, :, :]` $= R(-\omega, -\varphi, -\kappa) = R_3^T(\kappa) R_2^T(\varphi) R_1^T(\omega)$:
+    - `[..., 1, :, :]` $= R(-\omega, -\varphi, -\kappa)
+      = R_3^T(\kappa) R_2^T(\varphi) R_1^T(\omega)$:
       fixed axes, reference frame rotated; `euler_to_matrix(-a, "xyz")`.
     - `[..., 2, :, :]` $= R^T(\omega, \varphi, \kappa) = R_1(-\omega) R_2(-\varphi) R_3(-\kappa)$:
       rotating axes, reference frame rotated; `euler_to_matrix(-a, "XYZ")`.

@@ -69,7 +69,9 @@ def check_broadcast(fn: str, names: tuple[str, ...], *batch_shapes):
     try:
         return np.broadcast_shapes(*batch_shapes)
     except ValueError:
-        got = ", ".join(f"`{n}` batch {_fmt_shape(tuple(s))}" for n, s in zip(names, batch_shapes))
+        got = ", ".join(
+            f"`{n}` batch {_fmt_shape(tuple(s))}" for n, s in zip(names, batch_shapes, strict=True)
+        )
         raise ValueError(f"{fn}: batch shapes do not broadcast: {got}") from None
 
 
