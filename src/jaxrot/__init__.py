@@ -10,6 +10,7 @@ from ._axis_angle import (
     rotvec_to_matrix,
     rotvec_to_quat,
 )
+from ._detective import ConventionMatch, EulerIdentification, identify_euler_convention
 from ._elementary import rx, ry, rz
 from ._euler import (
     euler_is_gimbal_locked,
@@ -20,6 +21,7 @@ from ._euler import (
     quat_to_euler,
     small_angle_matrix,
 )
+from ._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
 from ._linalg import dyadic, is_orthogonal, is_rotation, project_to_rotation, skew, vee
 from ._quaternion import (
     matrix_distance,
@@ -47,6 +49,8 @@ from ._so2 import so2_angle, so2_from_complex, so2_matrix, so2_reflection, so2_t
 __version__ = "0.1.0"
 
 __all__ = [
+    "ConventionMatch",
+    "EulerIdentification",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
     "dyadic",
@@ -54,6 +58,9 @@ __all__ = [
     "euler_to_matrix",
     "euler_to_quat",
     "euler_variants",
+    "from_jaxlie",
+    "from_scipy",
+    "identify_euler_convention",
     "is_orthogonal",
     "is_rotation",
     "matrix_distance",
@@ -94,5 +101,7 @@ __all__ = [
     "so2_matrix",
     "so2_reflection",
     "so2_to_complex",
+    "to_jaxlie",
+    "to_scipy",
     "vee",
 ]

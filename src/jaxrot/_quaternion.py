@@ -380,7 +380,8 @@ def quat_to_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
 def quat_from_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     r"""Reorder scalar-last `(x, y, z, w)` (SciPy, ROS) into scalar-first `(w, x, y, z)`.
 
-    `quat_from_xyzw(Rotation.as_quat())` is jaxrot's quaternion of a SciPy rotation.
+    `quat_from_xyzw([x, y, z, w]) == [w, x, y, z]`, so `quat_from_xyzw(Rotation.as_quat())`
+    is jaxrot's quaternion of a SciPy rotation.
 
     **Arguments:**
 
@@ -449,7 +450,8 @@ def quat_random(
     r"""Random rotations, uniform on SO(3) (Haar measure), as canonical quaternions.
 
     A standard normal 4-vector, normalised, is uniform on $S^3$ (Muller 1959;
-    Marsaglia 1972); $S^3 \to SO(3)$ carries that to the Haar measure.
+    Marsaglia 1972); $S^3 \to SO(3)$ carries that to the Haar measure. The output is
+    canonical: `quat_random(key) == quat_canonicalize(quat_random(key))`, so $w \ge 0$.
 
     **Arguments:**
 

@@ -1,0 +1,55 @@
+"""mkdocs hook: expand `<!-- jaxrot-api -->` in api.md into the full API reference.
+
+The reference lists every name of `jaxrot.__all__`, grouped by the private module that
+defines it (one module per concept), so it can never fall behind the exports.
+`tests/test_api.py` checks the generated text.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+PLACEHOLDER = "<!-- jaxrot-api -->"
+
+# Section titles, in reading order; a module not listed here gets a section at the end.
+SECTIONS = {
+    "jaxrot._linalg": "Linear algebra",
+    "jaxrot._so2": "SO(2)",
+    "jaxrot._elementary": "Elementary rotations",
+    "jaxrot._euler": "Euler angles",
+    "jaxrot._axis_angle": "Axis-angle and rotation vectors",
+    "jaxrot._quaternion": "Quaternions",
+    "jaxrot._jacobian": "Jacobians, gimbal lock and SO(3) tangent maps",
+    "jaxrot._fitting": "Fitting rotations to points",
+    "jaxrot._detective": "Convention detective",
+    "jaxrot._interop": "Interop (SciPy, jaxlie)",
+}
+
+
+def api_markdown() -> str:
+    """The markdown of the API reference: one `::: jaxrot.NAME` block per public name."""
+    jaxrot = importlib.import_module("jaxrot")
+    groups: dict[str, list[str]] = {}
+    for name in jaxrot.__all__:
+        module = getattr(getattr(jaxrot, name), "__module__", "jaxrot")
+        groups.setdefault(module, []).append(name)
+    order = [m for m in SECTIONS if m in groups] + sorted(m for m in groups if m not in SECTIONS)
+    lines = []
+    for module in order:
+        title = SECTIONS.get(module, module.removeprefix("jaxrot.").strip("_").replace("_", " "))
+        lines += [f"## {title}", ""]
+        # Keep the module's own order (its source order), not the alphabetical __all__.
+        mod = importlib.import_module(module)
+        source_order = list(vars(mod))
+        names = sorted(
+            groups[module], key=lambda n: source_order.index(n) if n in source_order else 0
+        )
+        for name in names:
+            lines += [f"::: jaxrot.{name}", ""]
+    return "\n".join(lines)
+
+
+def on_page_markdown(markdown, page, config, files):  # noqa: ARG001 - mkdocs signature
+    if PLACEHOLDER in markdown:
+        return markdown.replace(PLACEHOLDER, api_markdown())
+    return markdown

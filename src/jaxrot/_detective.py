@@ -1,0 +1,401 @@
+"""The convention detective: which Euler convention produced this matrix?
+
+The notes warn that "the actual matrices shown in text books (or on slides...) may be
+wrong → check on your own", and advise checking the four variants
+R(a), R(−a), R(a)ᵀ, R(−a)ᵀ. `identify_euler_convention` does that check, for every
+axis sequence at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike, Float
+
+from ._euler import euler_to_matrix
+from ._numerics import check_broadcast, float_input
+
+_FN = "identify_euler_convention"
+
+# The 12 axis sequences of the contract, in its order; each comes extrinsic (lowercase)
+# and intrinsic (uppercase).
+_AXIS_SEQS = (
+    "xyz",
+    "xzy",
+    "yxz",
+    "yzx",
+    "zxy",
+    "zyx",
+    "xyx",
+    "xzx",
+    "yxy",
+    "yzy",
+    "zxz",
+    "zyz",
+)
+_ELEMENTARY = {"x": "R1", "y": "R2", "z": "R3"}
+_TABLE_ROWS_WHEN_NOTHING_MATCHES = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class ConventionMatch:
+    """One candidate convention and how well it reproduces the matrix.
+
+    A candidate is an Euler convention `seq` (lowercase extrinsic / fixed axes, uppercase
+    intrinsic / rotating axes, as in SciPy), read as an object rotation (`active=True`:
+    `R` is `euler_to_matrix(angles, seq)`, acting on column vectors `x' = R @ x`) or as a
+    reference-frame rotation (`active=False`: `R` is the transpose), with the angles as
+    given or negated (`negated=True`). The identity
+    `euler_to_matrix(-a, "xyz").swapaxes(-1, -2) == euler_to_matrix(a, "XYZ")`
+    means that every matrix is reproduced by (at least) two candidates.
+
+    **Fields:**
+
+    - `name`: readable description, e.g.
+      `"intrinsic ZYX (rotating axes), active, angles as given"`.
+    - `seq`: the jaxrot/SciPy sequence string, e.g. `"ZYX"`.
+    - `active`: `True` for an object (active) rotation, `False` for a reference-frame
+      (passive) rotation, i.e. the transpose.
+    - `negated`: whether the angles had to be negated.
+    - `variant`: which of the notes' four matrices this is, written with the fixed-axes
+      product of the letters, e.g. `"R(-a)ᵀ"` where `R(a) = R3(c) R2(b) R1(a)` for "xyz".
+    - `product`: the same matrix as a product of the notes' elementary rotations
+      R1 = rx, R2 = ry, R3 = rz, e.g. `"R1(a) R2(b) R3(c)"`.
+    - `error`: the largest absolute entry error over the whole batch, a Python float
+      (NaN if the input contains NaN).
+    - `mismatched_entries`: the entries off by more than `atol` (in any matrix of the
+      batch), e.g. `("r12",)`; empty for a match. One wrong entry usually means a
+      misprint.
+    - `call`: the jaxrot expression that reproduces the matrix from `angles` (shape
+      `(..., 3)`), e.g. `'jaxrot.euler_to_matrix(-angles, "xyz").swapaxes(-1, -2)'`.
+    """
+
+    name: str
+    seq: str
+    active: bool
+    negated: bool
+    variant: str
+    product: str
+    error: float
+    mismatched_entries: tuple[str, ...]
+    call: str
+
+
+@dataclasses.dataclass(frozen=True)
+class EulerIdentification:
+    """The result of [`identify_euler_convention`][jaxrot.identify_euler_convention].
+
+    It behaves like the sequence of its `matches` (`len`, iteration, indexing, truth
+    value: `bool(result)` is `False` when nothing matches) and prints as a table.
+
+    **Fields:**
+
+    - `matches`: tuple of `ConventionMatch` within `atol`, best first (errors below
+      rounding noise count as ties, which are broken in favour of the angles as given,
+      then of active candidates).
+    - `nearest`: the best candidate, whether it is within `atol` or not. When nothing
+      matches, this is the candidate to look at: the one with the fewest mismatched
+      entries (then the smallest error), so a matrix with a misprint in one entry points
+      at the intended convention and at the wrong entry.
+    - `candidates`: all 96 candidates (12 sequences × extrinsic/intrinsic ×
+      active/passive × angles as given/negated), best first: ordered by the number of
+      mismatched entries, then by error.
+    - `atol`: the tolerance used (max absolute entry error).
+    - `degrees`: whether the angles were read in degrees.
+    - `batch_shape`: the broadcast batch shape of `R` (shape `(..., 3, 3)`) and `angles`
+      (shape `(..., 3)`).
+    - `orthogonality_error`: max |RᵀR − I| over the batch; large values mean `R` is not
+      a rotation at all (a typo in the matrix, for example).
+    - `determinant`: the determinant of `R` furthest from +1, over the batch.
+    """
+
+    matches: tuple[ConventionMatch, ...]
+    nearest: ConventionMatch
+    candidates: tuple[ConventionMatch, ...]
+    atol: float
+    degrees: bool
+    batch_shape: tuple[int, ...]
+    orthogonality_error: float
+    determinant: float
+
+    def __len__(self) -> int:
+        return len(self.matches)
+
+    def __iter__(self):
+        return iter(self.matches)
+
+    def __getitem__(self, i):
+        return self.matches[i]
+
+    def __bool__(self) -> bool:
+        return bool(self.matches)
+
+    @property
+    def is_rotation(self) -> bool:
+        """Whether `R` is a rotation matrix (orthogonal, det +1) to within `atol`."""
+        return bool(
+            self.orthogonality_error <= self.atol and abs(self.determinant - 1) <= self.atol
+        )
+
+    def summary(self) -> str:
+        """One line: how many candidates match, or which one is nearest."""
+        n = math.prod(self.batch_shape)
+        what = "R" if n == 1 else f"all {n} matrices of the batch"
+        if self.matches:
+            return (
+                f"{len(self.matches)} of {len(self.candidates)} candidate conventions "
+                f"reproduce {what} within atol={self.atol:.3g}"
+            )
+        near = self.nearest
+        entries = " ".join(near.mismatched_entries)
+        return (
+            f"NO convention reproduces {what} within atol={self.atol:.3g}; nearest: "
+            f"{near.name} (error {near.error:.3g}, wrong entries: {entries})"
+        )
+
+    def table(self) -> str:
+        """The matches (or, if none, the nearest few candidates) as a text table."""
+        rows = self.matches or self.candidates[:_TABLE_ROWS_WHEN_NOTHING_MATCHES]
+        lines = [self.summary()]
+        if not self.is_rotation:
+            lines.append(
+                f"warning: R is not a rotation matrix (max |RᵀR - I| = "
+                f"{self.orthogonality_error:.3g}, det = {self.determinant:.6g}); "
+                "check it for typos"
+            )
+        if not self.matches:
+            lines.append(f"nearest {len(rows)} candidates:")
+        header = ["#", "error", "convention", "variant", "product", "jaxrot call"]
+        body = [
+            [str(i + 1), f"{m.error:.2e}", m.name, m.variant, m.product, m.call]
+            for i, m in enumerate(rows)
+        ]
+        if not self.matches:
+            header.insert(2, "wrong entries")
+            for r, m in zip(body, rows, strict=True):
+                r.insert(2, " ".join(m.mismatched_entries))
+        widths = [max(len(r[k]) for r in [header, *body]) for k in range(len(header))]
+        for r in [header, *body]:
+            lines.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dictionary (used by `jaxrot identify --json`)."""
+        return {
+            "found": bool(self.matches),
+            "summary": self.summary(),
+            "atol": self.atol,
+            "degrees": self.degrees,
+            "batch_shape": list(self.batch_shape),
+            "is_rotation": self.is_rotation,
+            "orthogonality_error": self.orthogonality_error,
+            "determinant": self.determinant,
+            "matches": [dataclasses.asdict(m) for m in self.matches],
+            "nearest": dataclasses.asdict(self.nearest),
+        }
+
+    def __str__(self) -> str:
+        return self.table()
+
+
+def _default_atol(dtype) -> float:
+    # sqrt(eps): about half the digits. Matrices typed in from a book or a printout carry
+    # rounding errors far above the library's own structural tolerance, while a wrong
+    # convention is off by O(sin a) for generic angles.
+    return float(np.sqrt(np.finfo(np.dtype(dtype)).eps))
+
+
+def _variant(seq: str, negated: bool, active: bool) -> str:
+    # Express the candidate with the notes' R(a) := fixed-axes product of the letters,
+    # using euler(a, UPPER) == euler(-a, lower)ᵀ.
+    minus = negated
+    transposed = not active
+    if seq.isupper():
+        minus = not minus
+        transposed = not transposed
+    return "R(" + ("-a" if minus else "a") + ")" + ("ᵀ" if transposed else "")
+
+
+def _product(seq: str, negated: bool, active: bool) -> str:
+    # The product of elementary rotations the candidate stands for, with a, b, c the
+    # angles in the order of the letters. Extrinsic applies the first letter first (so it
+    # is the rightmost factor); a transpose reverses the order and negates every angle.
+    factors = list(zip(seq.lower(), "abc", strict=True))
+    if seq.islower():
+        factors.reverse()
+    minus = negated
+    if not active:
+        factors.reverse()
+        minus = not minus
+    sign = "-" if minus else ""
+    return " ".join(f"{_ELEMENTARY[ax]}({sign}{ang})" for ax, ang in factors)
+
+
+def _describe(seq: str, active: bool, negated: bool, degrees: bool) -> tuple[str, str]:
+    kind = "extrinsic" if seq.islower() else "intrinsic"
+    axes = "fixed axes" if seq.islower() else "rotating axes"
+    sense = "active" if active else "passive"
+    angles = "angles negated" if negated else "angles as given"
+    name = f"{kind} {seq} ({axes}), {sense}, {angles}"
+    arg = "-angles" if negated else "angles"
+    deg = ", degrees=True" if degrees else ""
+    call = f'jaxrot.euler_to_matrix({arg}, "{seq}"{deg})'
+    if not active:
+        call += ".swapaxes(-1, -2)"
+    return name, call
+
+
+def identify_euler_convention(
+    R: Float[ArrayLike, "*batch 3 3"],
+    angles: Float[ArrayLike, "*batch 3"],
+    *,
+    degrees: bool = False,
+    atol: float | None = None,
+) -> EulerIdentification:
+    """Find every Euler convention that turns `angles` into the matrix `R`.
+
+    Given a rotation matrix and the three angles someone says produced it (a textbook,
+    a paper, another library, a robot's log), try all 96 readings of those angles
+
+    - the 12 axis sequences (`xyz`, ..., `zyz`) × extrinsic (lowercase, fixed axes) or
+      intrinsic (uppercase, rotating axes);
+    - × object rotation (active: `R` as is) or reference-frame rotation (passive: `Rᵀ`);
+    - × the angles as given, or negated,
+
+    and return those that reproduce `R`. In the notes' terms, with
+    `R(a) = R3(c) R2(b) R1(a)` for `"xyz"`, these are the four variants
+    `R(a), R(−a), R(a)ᵀ, R(−a)ᵀ` of each of the 24 conventions, and since
+
+    $$\\mathrm{euler}(-a, \\texttt{"xyz"})^\\mathsf{T} = R_1(a) R_2(b) R_3(c)
+    = \\mathrm{euler}(a, \\texttt{"XYZ"}),$$
+
+    every matrix is matched by at least two candidates: all of them are returned.
+
+    The convention must fit the whole batch: the error of a candidate is its largest
+    absolute entry error over every matrix/angle pair.
+
+    This is plain Python, outside `jit`: it returns Python objects, so it cannot be
+    traced (calling it under `jit`/`vmap`/`grad` raises a `TypeError`).
+
+    **Arguments:**
+
+    - `R`: rotation matrices, shape `(..., 3, 3)`, acting on column vectors.
+    - `angles`: the claimed angles, shape `(..., 3)`, in the order of the letters of the
+      convention; broadcast against `R`'s batch shape.
+    - `degrees`: whether `angles` are in degrees (keyword-only).
+    - `atol`: largest absolute entry error that counts as a match (keyword-only). Defaults
+      to sqrt(eps) of the dtype (1.5e-8 for float64, 3.5e-4 for float32), which is
+      loose enough for matrices printed with 8 (float32: 4) decimals; pass a larger
+      value for matrices typed in with fewer digits.
+
+    **Returns:**
+
+    An [`EulerIdentification`][jaxrot.EulerIdentification]: `.matches` is the tuple
+    of [`ConventionMatch`][jaxrot.ConventionMatch] records within `atol`, ordered by
+    error; `.nearest` is the best candidate even when nothing matches; `str(result)` is a
+    table. Each record has `name`, `seq`, `active`, `negated`, `variant`, `product`,
+    `error`, `mismatched_entries` and `call`, the jaxrot expression that reproduces `R`,
+    for example `jaxrot.euler_to_matrix(angles, "ZYX")`. When nothing matches, the
+    candidates are ordered by the number of mismatched entries first, so a misprint in
+    one entry of a textbook matrix points at the intended convention and at that entry.
+
+    **Example:**
+
+    ```python
+    R = jaxrot.rz(0.3) @ jaxrot.ry(0.2) @ jaxrot.rx(0.1)
+    result = jaxrot.identify_euler_convention(R, [0.1, 0.2, 0.3])
+    print(result)                 # xyz active as given, XYZ passive negated
+    result.matches[0].call        # 'jaxrot.euler_to_matrix(angles, "xyz")'
+    ```
+    """
+    if isinstance(R, jax.core.Tracer) or isinstance(angles, jax.core.Tracer):
+        raise TypeError(
+            f"{_FN} is plain Python and cannot be traced: call it outside jit/vmap/grad"
+        )
+    R = float_input(_FN, "R", R, (3, 3))
+    angles = float_input(_FN, "angles", angles, (3,))
+    dtype = jnp.result_type(R, angles)
+    R = R.astype(dtype)
+    angles = angles.astype(dtype)
+    batch = check_broadcast(_FN, ("R", "angles"), R.shape[:-2], angles.shape[:-1])
+    if math.prod(batch) == 0:
+        raise ValueError(f"{_FN}: needs at least one matrix, got an empty batch {batch}")
+    if atol is None:
+        atol = _default_atol(dtype)
+    atol = float(atol)
+
+    R = jnp.broadcast_to(R, (*batch, 3, 3))
+    angles = jnp.broadcast_to(angles, (*batch, 3))
+    both = jnp.stack([angles, -angles])  # (2, ..., 3): as given, negated
+    RT = jnp.swapaxes(R, -1, -2)
+    batch_axes = tuple(range(1, both.ndim - 1))  # (2, *batch, 3, 3): reduce the batch
+
+    # err[s, n, p, i, j]: seq index s, negated n, passive p, worst |error| of entry (i, j)
+    # over the batch. Comparing M with R and with Rᵀ is the same as comparing R with M and
+    # Mᵀ, so one matrix per (seq, sign) is enough.
+    seqs = [s for axes in _AXIS_SEQS for s in (axes, axes.upper())]
+    errs = []
+    for seq in seqs:
+        M = euler_to_matrix(both, seq, degrees=degrees)  # (2, ..., 3, 3)
+        e_active = jnp.max(jnp.abs(M - R), axis=batch_axes)
+        # Transposed back, so that entry (i, j) is always the error of R's entry (i, j).
+        e_passive = jnp.swapaxes(jnp.max(jnp.abs(M - RT), axis=batch_axes), -1, -2)
+        errs.append(jnp.stack([e_active, e_passive], axis=1))
+    errs = np.asarray(jnp.stack(errs), dtype=np.float64)  # (24, 2, 2, 3, 3)
+
+    # max over batch of |RᵀR - I| and of |det R - 1|: is R a rotation at all?
+    eye = jnp.eye(3, dtype=dtype)
+    orth = float(np.max(np.abs(np.asarray(RT @ R - eye))))
+    dets = np.asarray(jnp.linalg.det(R), dtype=np.float64).reshape(-1)
+    det = float(dets[np.argmax(np.abs(dets - 1.0))])
+
+    candidates = []
+    for s, seq in enumerate(seqs):
+        for n, negated in enumerate((False, True)):
+            for p, active in enumerate((True, False)):
+                name, call = _describe(seq, active, negated, degrees)
+                e = errs[s, n, p]
+                wrong = tuple(
+                    f"r{i + 1}{j + 1}" for i in range(3) for j in range(3) if not e[i, j] <= atol
+                )
+                candidates.append(
+                    ConventionMatch(
+                        name=name,
+                        seq=seq,
+                        active=active,
+                        negated=negated,
+                        variant=_variant(seq, negated, active),
+                        product=_product(seq, negated, active),
+                        error=float(np.max(e)),
+                        mismatched_entries=wrong,
+                        call=call,
+                    )
+                )
+
+    # Fewest mismatched entries first (a misprint in one entry of a textbook matrix shows
+    # as a candidate with one wrong entry), then by error. Errors below rounding noise are
+    # ties, broken in favour of the plainest reading (angles as given, then active), then
+    # in the contract's sequence order. NaN sorts last.
+    noise = 64 * float(np.finfo(np.dtype(dtype)).eps)
+
+    def key(item):
+        i, c = item
+        e = c.error if math.isfinite(c.error) else math.inf
+        return (len(c.mismatched_entries), max(e, noise), c.negated, not c.active, i)
+
+    ranked = tuple(c for _, c in sorted(enumerate(candidates), key=key))
+    matches = tuple(c for c in ranked if c.error <= atol)
+    return EulerIdentification(
+        matches=matches,
+        nearest=ranked[0],
+        candidates=ranked,
+        atol=atol,
+        degrees=bool(degrees),
+        batch_shape=tuple(int(b) for b in batch),
+        orthogonality_error=orth,
+        determinant=det,
+    )

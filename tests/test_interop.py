@@ -1,0 +1,150 @@
+"""Interop with SciPy and jaxlie, scalar-last order, and non-JAX inputs."""
+
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import jaxrot
+from jaxrot._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
+
+
+def unit_quats(shape, seed=0):
+    q = np.random.default_rng(seed).normal(size=(*shape, 4))
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+# --------------------------------------------------------------------------------------
+# Scalar-last order (SciPy, ROS, Eigen's coeffs(), ...)
+# --------------------------------------------------------------------------------------
+
+
+def test_xyzw_order_matches_scipy_and_ros():
+    # 90° about z: w = cos 45°, z = sin 45°; ROS geometry_msgs/Quaternion and SciPy both
+    # store (x, y, z, w).
+    h = np.sqrt(0.5)
+    q = jaxrot.euler_to_quat([0.0, 0.0, np.pi / 2], "xyz")
+    np.testing.assert_allclose(q, [h, 0, 0, h], atol=1e-15)
+    np.testing.assert_allclose(jaxrot.quat_to_xyzw(q), [0, 0, h, h], atol=1e-15)
+    np.testing.assert_allclose(
+        Rotation.from_euler("z", 90, degrees=True).as_quat(), [0, 0, h, h], atol=1e-15
+    )
+    # Batched, against SciPy's own quaternions and back.
+    rot = Rotation.from_quat(unit_quats((50,)))
+    xyzw = rot.as_quat()
+    wxyz = jaxrot.quat_from_xyzw(xyzw)
+    np.testing.assert_allclose(jaxrot.quat_to_matrix(wxyz), rot.as_matrix(), atol=1e-14)
+    np.testing.assert_allclose(jaxrot.quat_to_xyzw(wxyz), xyzw, atol=0)
+
+
+# --------------------------------------------------------------------------------------
+# SciPy
+# --------------------------------------------------------------------------------------
+
+
+def test_to_scipy_matches_quat_to_matrix():
+    q = unit_quats((3, 5)) * 2.5  # non-unit: SciPy normalises, quat_to_matrix is invariant
+    rot = to_scipy(q)
+    assert isinstance(rot, Rotation)
+    np.testing.assert_allclose(rot.as_matrix(), jaxrot.quat_to_matrix(q), atol=1e-14)
+    single = to_scipy(jnp.asarray([1.0, 0.0, 0.0, 0.0]))
+    assert single.single and np.allclose(single.as_matrix(), np.eye(3))
+    # Active rotation on column vectors on both sides.
+    v = np.array([1.0, 2.0, 3.0])
+    qz = jaxrot.euler_to_quat([0.0, 0.0, 0.4], "xyz")
+    np.testing.assert_allclose(to_scipy(qz).apply(v), jaxrot.quat_rotate(qz, v), atol=1e-14)
+
+
+def test_from_scipy_round_trip_and_canonical():
+    rot = Rotation.random(64, random_state=1)
+    q = from_scipy(rot)
+    assert isinstance(q, jax.Array) and q.shape == (64, 4) and q.dtype == jnp.float64
+    assert np.all(np.asarray(q[:, 0]) >= 0)
+    np.testing.assert_allclose(jaxrot.quat_to_matrix(q), rot.as_matrix(), atol=1e-14)
+    np.testing.assert_allclose(to_scipy(q).as_matrix(), rot.as_matrix(), atol=1e-14)
+    # Composition agrees: scipy's a * b (b first) is quat_multiply(a, b).
+    a, b = Rotation.random(2, random_state=2)
+    np.testing.assert_allclose(
+        jaxrot.quat_to_matrix(jaxrot.quat_multiply(from_scipy(a), from_scipy(b))),
+        (a * b).as_matrix(),
+        atol=1e-14,
+    )
+    assert from_scipy(a, dtype=jnp.float32).dtype == jnp.float32
+    with pytest.raises(TypeError, match="Rotation"):
+        from_scipy(np.eye(3))
+
+
+# --------------------------------------------------------------------------------------
+# jaxlie
+# --------------------------------------------------------------------------------------
+
+
+def test_jaxlie_round_trip_jit_vmap():
+    jaxlie = pytest.importorskip("jaxlie")
+    q = jnp.asarray(unit_quats((8,), seed=3))
+    so3 = to_jaxlie(q)
+    assert isinstance(so3, jaxlie.SO3)
+    np.testing.assert_allclose(so3.as_matrix(), jaxrot.quat_to_matrix(q), atol=1e-14)
+    np.testing.assert_allclose(from_jaxlie(so3), jaxrot.quat_canonicalize(q), atol=1e-15)
+    # jaxlie's roll-pitch-yaw is Rz(yaw) Ry(pitch) Rx(roll): jaxrot's extrinsic "xyz".
+    rpy = jaxlie.SO3.from_rpy_radians(0.1, -0.2, 0.3)
+    np.testing.assert_allclose(
+        jaxrot.quat_to_matrix(from_jaxlie(rpy)),
+        jaxrot.euler_to_matrix([0.1, -0.2, 0.3], "xyz"),
+        atol=1e-14,
+    )
+    # Traceable: under jit and vmap, and composition agrees with jaxlie's `@`.
+    f = jax.jit(jax.vmap(lambda a, b: from_jaxlie(to_jaxlie(a) @ to_jaxlie(b))))
+    np.testing.assert_allclose(
+        jaxrot.quat_to_matrix(f(q, q[::-1])),
+        jaxrot.quat_to_matrix(jaxrot.quat_multiply(q, q[::-1])),
+        atol=1e-14,
+    )
+    with pytest.raises(TypeError, match="jaxlie.SO3"):
+        from_jaxlie(q)
+
+
+def test_missing_optional_dependency_message(monkeypatch):
+    monkeypatch.setitem(sys.modules, "jaxlie", None)  # makes `import jaxlie` fail
+    with pytest.raises(ImportError, match="pip install jaxlie"):
+        to_jaxlie(jnp.asarray([1.0, 0.0, 0.0, 0.0]))
+    monkeypatch.setitem(sys.modules, "scipy.spatial.transform", None)
+    with pytest.raises(ImportError, match="pip install scipy"):
+        to_scipy([1.0, 0.0, 0.0, 0.0])
+
+
+# --------------------------------------------------------------------------------------
+# NumPy arrays and Python lists in, JAX arrays out
+# --------------------------------------------------------------------------------------
+
+
+def test_numpy_and_lists_in_jax_arrays_out():
+    q_list = [0.5, 0.5, 0.5, 0.5]
+    cases = [
+        (jaxrot.quat_to_matrix, (q_list,)),
+        (jaxrot.quat_to_matrix, (np.array(q_list),)),
+        (jaxrot.quat_multiply, (q_list, np.array(q_list))),
+        (jaxrot.quat_rotate, (q_list, [1, 2, 3])),  # ints promote to float
+        (jaxrot.euler_to_matrix, ([0.1, 0.2, 0.3], "ZYX")),
+        (jaxrot.euler_to_quat, (np.array([[0.1, 0.2, 0.3]]),)),
+        (jaxrot.matrix_to_quat, (np.eye(3),)),
+        (jaxrot.matrix_to_quat, (np.eye(3).tolist(),)),
+        (jaxrot.rotvec_to_matrix, ([0, 0, 1],)),
+        (jaxrot.axis_angle_to_quat, ([0, 0, 1], 0.5)),
+        (jaxrot.skew, ([1.0, 2.0, 3.0],)),
+        (jaxrot.rx, (0.3,)),
+        (jaxrot.so2_matrix, (np.array([0.1, 0.2]),)),
+    ]
+    for fn, args in cases:
+        out = fn(*args)
+        assert isinstance(out, jax.Array), fn.__name__
+        assert jnp.issubdtype(out.dtype, jnp.floating), fn.__name__
+    # Same values whatever the container.
+    np.testing.assert_array_equal(
+        jaxrot.quat_to_matrix(q_list), jaxrot.quat_to_matrix(jnp.asarray(q_list))
+    )
+    axis, angle = jaxrot.matrix_to_axis_angle(np.eye(3).tolist())
+    assert isinstance(axis, jax.Array) and isinstance(angle, jax.Array)
