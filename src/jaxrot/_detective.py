@@ -16,27 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from ._euler import euler_to_matrix
+from ._euler import _AXIS_SEQUENCES, euler_to_matrix
 from ._numerics import check_broadcast, float_input
 
 _FN = "identify_euler_convention"
 
-# The 12 axis sequences of the contract, in its order; each comes extrinsic (lowercase)
-# and intrinsic (uppercase).
-_AXIS_SEQS = (
-    "xyz",
-    "xzy",
-    "yxz",
-    "yzx",
-    "zxy",
-    "zyx",
-    "xyx",
-    "xzx",
-    "yxy",
-    "yzy",
-    "zxz",
-    "zyz",
-)
 _ELEMENTARY = {"x": "R1", "y": "R2", "z": "R3"}
 _TABLE_ROWS_WHEN_NOTHING_MATCHES = 5
 
@@ -337,7 +321,7 @@ def identify_euler_convention(
     # err[s, n, p, i, j]: seq index s, negated n, passive p, worst |error| of entry (i, j)
     # over the batch. Comparing M with R and with Rᵀ is the same as comparing R with M and
     # Mᵀ, so one matrix per (seq, sign) is enough.
-    seqs = [s for axes in _AXIS_SEQS for s in (axes, axes.upper())]
+    seqs = [s for axes in _AXIS_SEQUENCES for s in (axes, axes.upper())]
     errs = []
     for seq in seqs:
         M = euler_to_matrix(both, seq, degrees=degrees)  # (2, ..., 3, 3)
