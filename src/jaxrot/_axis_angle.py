@@ -105,7 +105,9 @@ def axis_angle_to_quat(
     r = axis / jnp.sqrt(jnp.sum(axis * axis, -1, keepdims=True))
     half = 0.5 * angle[..., None]
     r, half = jnp.broadcast_arrays(r, half)
-    return _canonical(jnp.concatenate([jnp.cos(half[..., :1]), jnp.sin(half) * r], -1))
+    # A zero (or NaN) axis has no direction: the whole quaternion is NaN, not just its vector.
+    w = jnp.where(jnp.isnan(r[..., :1]), jnp.nan, jnp.cos(half[..., :1]))
+    return _canonical(jnp.concatenate([w, jnp.sin(half) * r], -1))
 
 
 def quat_to_axis_angle(

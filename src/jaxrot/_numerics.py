@@ -229,7 +229,10 @@ def atan_ratio(s2, w):
 def wrap_angle(x):
     """Wrap to (-pi, pi]."""
     two_pi = 2.0 * jnp.pi
-    return x - two_pi * jnp.ceil((x - jnp.pi) / two_pi)
+    y = x - two_pi * jnp.ceil((x - jnp.pi) / two_pi)
+    # The subtraction rounds, and can land an ulp outside the interval.
+    y = jnp.where(y > jnp.pi, y - two_pi, y)
+    return jnp.where(y <= -jnp.pi, y + two_pi, y)
 
 
 def nan_like(x):

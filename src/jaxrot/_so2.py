@@ -46,7 +46,9 @@ def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
     Angles in $(-\pi, \pi]$, shape `(...)`.
     """
     R = float_input("so2_angle", "R", R, (2, 2))
-    return jnp.arctan2(R[..., 1, 0], R[..., 0, 0])
+    a = jnp.arctan2(R[..., 1, 0], R[..., 0, 0])
+    # atan2(-0.0, -1) is -pi; the documented range is (-pi, pi].
+    return jnp.where(a == -jnp.pi, jnp.pi, a)
 
 
 def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:

@@ -1,0 +1,268 @@
+"""Structural errors (ValueError at trace time) and NaN propagation."""
+
+import inspect
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import INVALID_SEQS
+
+import jaxrot
+
+V3 = np.zeros(3)
+V4 = np.array([1.0, 0.0, 0.0, 0.0])
+M3 = np.eye(3)
+M2 = np.eye(2)
+
+BAD = {  # expected trailing shape -> (a wrong input, the shape string it must report)
+    "(..., 3)": (np.zeros((5, 4)), "(5, 4)"),
+    "(..., 4)": (np.zeros(3), "(3,)"),
+    "(..., 3, 3)": (np.zeros((2, 3, 4)), "(2, 3, 4)"),
+    "(..., 2, 2)": (np.zeros((3, 3)), "(3, 3)"),
+    "(..., n, n)": (np.zeros((3, 2)), "(3, 2)"),
+}
+
+# (function, valid arguments, {index of the argument to break: expected trailing shape})
+CASES = [
+    ("skew", (V3,), {0: "(..., 3)"}),
+    ("vee", (M3,), {0: "(..., 3, 3)"}),
+    ("is_orthogonal", (M3,), {0: "(..., n, n)"}),
+    ("is_rotation", (M3,), {0: "(..., n, n)"}),
+    ("project_to_rotation", (M3,), {0: "(..., n, n)"}),
+    ("so2_angle", (M2,), {0: "(..., 2, 2)"}),
+    ("so2_to_complex", (M2,), {0: "(..., 2, 2)"}),
+    ("euler_to_matrix", (V3,), {0: "(..., 3)"}),
+    ("matrix_to_euler", (M3,), {0: "(..., 3, 3)"}),
+    ("euler_to_quat", (V3,), {0: "(..., 3)"}),
+    ("quat_to_euler", (V4,), {0: "(..., 4)"}),
+    ("euler_variants", (V3,), {0: "(..., 3)"}),
+    ("small_angle_matrix", (V3,), {0: "(..., 3)"}),
+    ("euler_is_gimbal_locked", (V3,), {0: "(..., 3)"}),
+    ("axis_angle_to_matrix", (V3 + 1, 0.5), {0: "(..., 3)"}),
+    ("matrix_to_axis_angle", (M3,), {0: "(..., 3, 3)"}),
+    ("rotvec_to_matrix", (V3,), {0: "(..., 3)"}),
+    ("matrix_to_rotvec", (M3,), {0: "(..., 3, 3)"}),
+    ("axis_angle_to_quat", (V3 + 1, 0.5), {0: "(..., 3)"}),
+    ("quat_to_axis_angle", (V4,), {0: "(..., 4)"}),
+    ("rotvec_to_quat", (V3,), {0: "(..., 3)"}),
+    ("quat_to_rotvec", (V4,), {0: "(..., 4)"}),
+    ("quat_multiply", (V4, V4), {0: "(..., 4)", 1: "(..., 4)"}),
+    ("quat_conjugate", (V4,), {0: "(..., 4)"}),
+    ("quat_inverse", (V4,), {0: "(..., 4)"}),
+    ("quat_norm", (V4,), {0: "(..., 4)"}),
+    ("quat_normalize", (V4,), {0: "(..., 4)"}),
+    ("quat_left_matrix", (V4,), {0: "(..., 4)"}),
+    ("quat_right_matrix", (V4,), {0: "(..., 4)"}),
+    ("quat_rotate", (V4, V3), {0: "(..., 4)", 1: "(..., 3)"}),
+    ("quat_to_matrix", (V4,), {0: "(..., 4)"}),
+    ("matrix_to_quat", (M3,), {0: "(..., 3, 3)"}),
+    ("quat_canonicalize", (V4,), {0: "(..., 4)"}),
+    ("quat_to_xyzw", (V4,), {0: "(..., 4)"}),
+    ("quat_from_xyzw", (V4,), {0: "(..., 4)"}),
+    ("quat_slerp", (V4, V4, 0.5), {0: "(..., 4)", 1: "(..., 4)"}),
+    ("quat_distance", (V4, V4), {0: "(..., 4)", 1: "(..., 4)"}),
+    ("matrix_distance", (M3, M3), {0: "(..., 3, 3)", 1: "(..., 3, 3)"}),
+    ("quat_mean", (np.stack([V4, V4]),), {0: "(..., 4)"}),
+]
+
+SHAPE_CASES = [
+    pytest.param(name, args, i, exp, id=f"{name}-arg{i}")
+    for name, args, bad in CASES
+    for i, exp in bad.items()
+]
+
+
+@pytest.mark.parametrize("name,args,i,expected", SHAPE_CASES)
+def test_wrong_trailing_shape(name, args, i, expected):
+    fn = getattr(jaxrot, name)
+    fn(*args)  # the valid call works
+    arg_name = list(inspect.signature(fn).parameters)[i]
+    bad, got = BAD[expected]
+    args = list(args)
+    args[i] = bad
+    with pytest.raises(ValueError) as info:
+        fn(*args)
+    msg = str(info.value)
+    assert name in msg, f"message does not name the function: {msg!r}"
+    assert re.search(rf"\b{re.escape(arg_name)}\b", msg), f"no argument `{arg_name}`: {msg!r}"
+    if name == "quat_mean":
+        assert "4)" in msg, f"no expected shape: {msg!r}"
+    else:
+        assert expected in msg, f"no expected shape {expected}: {msg!r}"
+    assert got in msg, f"no got shape {got}: {msg!r}"
+
+
+@pytest.mark.parametrize("name", ["quat_to_matrix", "matrix_to_euler", "quat_rotate"])
+def test_shape_error_at_trace_time(name):
+    """Raised while tracing under jit, before anything runs."""
+    fn = getattr(jaxrot, name)
+    bad = {
+        "quat_to_matrix": (np.zeros(3),),
+        "matrix_to_euler": (np.zeros((3, 4)),),
+        "quat_rotate": (V4, np.zeros(4)),
+    }[name]
+    with pytest.raises(ValueError, match=name):
+        jax.jit(fn)(*bad)
+    with pytest.raises(ValueError, match=name):
+        jax.eval_shape(fn, *bad)
+
+
+def test_contract_example_message():
+    with pytest.raises(ValueError) as info:
+        jaxrot.quat_to_matrix(np.zeros(3))
+    assert str(info.value) == "quat_to_matrix: argument `q` must have shape (..., 4), got (3,)"
+
+
+def test_scalar_inputs_rejected():
+    for fn in (jaxrot.skew, jaxrot.rotvec_to_matrix, jaxrot.euler_to_matrix):
+        with pytest.raises(ValueError, match=r"got \(\)"):
+            fn(1.0)
+    with pytest.raises(ValueError, match="quat_to_matrix"):
+        jaxrot.quat_to_matrix(1.0)
+
+
+def test_dyadic_errors():
+    with pytest.raises(ValueError, match="dyadic") as info:
+        jaxrot.dyadic(np.zeros(3), np.zeros(4))
+    assert "`u`" in str(info.value)
+    with pytest.raises(ValueError, match="dyadic"):
+        jaxrot.dyadic(1.0)
+
+
+def test_quat_mean_errors():
+    with pytest.raises(ValueError, match="quat_mean"):
+        jaxrot.quat_mean(V4)  # no N axis
+    with pytest.raises(ValueError, match="quat_mean") as info:
+        jaxrot.quat_mean(np.zeros((5, 4)) + V4, np.ones(3))
+    assert "weights" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "name,args",
+    [
+        ("quat_multiply", (np.zeros((3, 4)), np.zeros((2, 4)))),
+        ("quat_rotate", (np.zeros((3, 4)), np.zeros((2, 3)))),
+        ("quat_distance", (np.zeros((3, 4)), np.zeros((2, 4)))),
+        ("matrix_distance", (np.zeros((3, 3, 3)), np.zeros((2, 3, 3)))),
+        ("axis_angle_to_matrix", (np.ones((3, 3)), np.zeros(2))),
+        ("quat_slerp", (np.zeros((3, 4)), np.zeros((3, 4)), np.zeros(2))),
+    ],
+)
+def test_batch_shapes_that_do_not_broadcast(name, args):
+    with pytest.raises(ValueError, match=name):
+        getattr(jaxrot, name)(*args)
+
+
+SEQ_FUNCTIONS = [
+    ("euler_to_matrix", V3),
+    ("matrix_to_euler", M3),
+    ("euler_to_quat", V3),
+    ("quat_to_euler", V4),
+    ("euler_variants", V3),
+    ("euler_is_gimbal_locked", V3),
+]
+
+
+@pytest.mark.parametrize("name,x", SEQ_FUNCTIONS, ids=[n for n, _ in SEQ_FUNCTIONS])
+@pytest.mark.parametrize("seq", INVALID_SEQS)
+def test_unknown_seq(name, x, seq):
+    fn = getattr(jaxrot, name)
+    with pytest.raises(ValueError) as info:
+        fn(x, seq)
+    msg = str(info.value)
+    assert name in msg, msg
+    assert "seq" in msg, msg
+    assert repr(seq) in msg, f"the bad seq is not quoted: {msg!r}"
+    for valid in ("xyz", "zyx", "xyx", "zyz"):
+        assert valid in msg, f"the valid sequences are not listed: {msg!r}"
+    # Also as a keyword, and under jit (trace time).
+    with pytest.raises(ValueError):
+        fn(x, seq=seq)
+
+
+def test_unknown_seq_not_a_string():
+    with pytest.raises(ValueError, match="euler_to_matrix"):
+        jaxrot.euler_to_matrix(V3, ["x", "y", "z"])
+
+
+# --------------------------------------------------------------------------------------
+# The zero quaternion and NaN input give NaN, never a plausible rotation
+# --------------------------------------------------------------------------------------
+
+
+def _all_nan(out):
+    leaves = jax.tree_util.tree_leaves(out)
+    return all(bool(jnp.all(jnp.isnan(x))) for x in leaves)
+
+
+ZERO_Q = np.zeros(4)
+ZERO_CASES = {
+    "quat_to_matrix": lambda q: jaxrot.quat_to_matrix(q),
+    "quat_rotate": lambda q: jaxrot.quat_rotate(q, np.array([1.0, 2.0, 3.0])),
+    "quat_to_euler_xyz": lambda q: jaxrot.quat_to_euler(q, "xyz"),
+    "quat_to_euler_ZXZ": lambda q: jaxrot.quat_to_euler(q, "ZXZ"),
+    "quat_to_rotvec": lambda q: jaxrot.quat_to_rotvec(q),
+    "quat_to_axis_angle": lambda q: jaxrot.quat_to_axis_angle(q),
+    "quat_normalize": lambda q: jaxrot.quat_normalize(q),
+    "quat_inverse": lambda q: jaxrot.quat_inverse(q),
+    "quat_distance": lambda q: jaxrot.quat_distance(q, np.array([1.0, 0.0, 0.0, 0.0])),
+}
+
+
+@pytest.mark.parametrize("name", list(ZERO_CASES))
+def test_zero_quaternion_gives_nan(name):
+    fn = ZERO_CASES[name]
+    out = fn(ZERO_Q)
+    assert _all_nan(out), f"{name}(0) = {out}: must be NaN, never a finite rotation"
+    # Also in a batch next to valid quaternions, and under jit.
+    batch = np.stack([np.array([1.0, 0.0, 0.0, 0.0]), ZERO_Q, np.array([0.0, 0.0, 1.0, 0.0])])
+    out = jax.jit(fn)(batch)
+    for leaf in jax.tree_util.tree_leaves(out):
+        assert bool(jnp.all(jnp.isnan(leaf[1]))), f"{name}: zero quaternion in a batch"
+        assert bool(jnp.all(jnp.isfinite(leaf[0]))) and bool(jnp.all(jnp.isfinite(leaf[2])))
+
+
+NAN3, NAN4, NAN33 = np.full(3, np.nan), np.full(4, np.nan), np.full((3, 3), np.nan)
+NAN_CASES = {
+    "quat_to_matrix": lambda: jaxrot.quat_to_matrix(NAN4),
+    "matrix_to_quat": lambda: jaxrot.matrix_to_quat(NAN33),
+    "quat_to_euler": lambda: jaxrot.quat_to_euler(NAN4, "xyz"),
+    "matrix_to_euler": lambda: jaxrot.matrix_to_euler(NAN33, "zxz"),
+    "euler_to_matrix": lambda: jaxrot.euler_to_matrix(NAN3, "xyz"),
+    "euler_to_quat": lambda: jaxrot.euler_to_quat(NAN3, "XYZ"),
+    "axis_angle_to_matrix(axis)": lambda: jaxrot.axis_angle_to_matrix(NAN3, 0.3),
+    "axis_angle_to_matrix(angle)": lambda: jaxrot.axis_angle_to_matrix(np.ones(3), np.nan),
+    "axis_angle_to_quat": lambda: jaxrot.axis_angle_to_quat(np.ones(3), np.nan),
+    "matrix_to_axis_angle": lambda: jaxrot.matrix_to_axis_angle(NAN33),
+    "quat_to_axis_angle": lambda: jaxrot.quat_to_axis_angle(NAN4),
+    "rotvec_to_matrix": lambda: jaxrot.rotvec_to_matrix(NAN3),
+    "matrix_to_rotvec": lambda: jaxrot.matrix_to_rotvec(NAN33),
+    "rotvec_to_quat": lambda: jaxrot.rotvec_to_quat(NAN3),
+    "quat_to_rotvec": lambda: jaxrot.quat_to_rotvec(NAN4),
+    "quat_rotate(q)": lambda: jaxrot.quat_rotate(NAN4, np.ones(3)),
+    "quat_rotate(v)": lambda: jaxrot.quat_rotate(V4, NAN3),
+    "quat_multiply": lambda: jaxrot.quat_multiply(NAN4, V4),
+    "quat_normalize": lambda: jaxrot.quat_normalize(NAN4),
+    "quat_inverse": lambda: jaxrot.quat_inverse(NAN4),
+    "quat_canonicalize": lambda: jaxrot.quat_canonicalize(NAN4),
+    "quat_slerp": lambda: jaxrot.quat_slerp(NAN4, V4, 0.5),
+    "quat_distance": lambda: jaxrot.quat_distance(NAN4, V4),
+    "matrix_distance": lambda: jaxrot.matrix_distance(NAN33, M3),
+    "quat_mean": lambda: jaxrot.quat_mean(np.stack([NAN4, V4])),
+    "project_to_rotation": lambda: jaxrot.project_to_rotation(NAN33),
+    "so2_angle": lambda: jaxrot.so2_angle(np.full((2, 2), np.nan)),
+}
+
+
+@pytest.mark.parametrize("name", list(NAN_CASES))
+def test_nan_input_gives_nan(name):
+    out = NAN_CASES[name]()
+    assert _all_nan(out), f"{name} of NaN input = {out}: must be all NaN"
+
+
+def test_nan_is_not_a_rotation():
+    assert not bool(jaxrot.is_rotation(NAN33))
+    assert not bool(jaxrot.is_orthogonal(NAN33))
+    assert not bool(jaxrot.euler_is_gimbal_locked(NAN3))
