@@ -21,6 +21,7 @@ from ._euler import (
     quat_to_euler,
     small_angle_matrix,
 )
+from ._fitting import FitResult, fit_is_degenerate, fit_rotation, horn, kabsch, umeyama
 from ._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
 from ._linalg import dyadic, is_orthogonal, is_rotation, project_to_rotation, skew, vee
 from ._quaternion import (
@@ -51,6 +52,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ConventionMatch",
     "EulerIdentification",
+    "FitResult",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
     "dyadic",
@@ -58,11 +60,15 @@ __all__ = [
     "euler_to_matrix",
     "euler_to_quat",
     "euler_variants",
+    "fit_is_degenerate",
+    "fit_rotation",
     "from_jaxlie",
     "from_scipy",
+    "horn",
     "identify_euler_convention",
     "is_orthogonal",
     "is_rotation",
+    "kabsch",
     "matrix_distance",
     "matrix_to_axis_angle",
     "matrix_to_euler",
@@ -103,5 +109,6 @@ __all__ = [
     "so2_to_complex",
     "to_jaxlie",
     "to_scipy",
+    "umeyama",
     "vee",
 ]
