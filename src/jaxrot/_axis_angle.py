@@ -186,10 +186,11 @@ def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 
     Rotation matrices, shape `(..., 3, 3)`.
     """
     v = float_input("rotvec_to_matrix", "v", v, (3,))
-    t2 = jnp.sum(v * v, -1)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    # Written out: XLA:CPU runs jnp.sum over a length-3 axis as a separate, slower kernel.
+    t2 = x * x + y * y + z * z
     a = sinc(t2)[..., None]
     b = one_minus_cos_over_sq(t2)[..., None]
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
     # I + a S_v + b (v vᵀ - θ² I), written out.
     c = 1.0 - b[..., 0] * t2
     a, b = a[..., 0], b[..., 0]

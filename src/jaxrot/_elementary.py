@@ -20,6 +20,17 @@ def axis_rotation(axis: int, c, s):
     return jnp.stack([jnp.stack(r, -1) for r in rows], -2)
 
 
+def axis_rotation_entries(axis: int, c, s) -> list:
+    """The entries of `axis_rotation(axis, c, s)` as a nested 3x3 list, with the constant
+    entries as the Python ints 0 and 1, so that products can skip them at trace time."""
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    rows = [[0, 0, 0], [0, 0, 0], [0, 0, 0]]
+    rows[axis][axis] = 1
+    rows[i][i], rows[i][j] = c, -s
+    rows[j][i], rows[j][j] = s, c
+    return rows
+
+
 def _elementary(fn: str, axis: int, angle, degrees: bool):
     angle = float_input(fn, "angle", angle)
     if degrees:

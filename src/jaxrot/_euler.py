@@ -5,8 +5,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ._elementary import axis_rotation
-from ._numerics import default_atol, eps, float_input, safe_atan2, safe_norm, wrap_angle
+from ._elementary import axis_rotation_entries
+from ._numerics import default_atol, eps, float_input, safe_atan2, safe_sqrt, wrap_angle
 from ._quaternion import _canonical, _hamilton, _normalize, matrix_to_quat
 
 _AXIS_SEQUENCES = (
@@ -31,6 +31,34 @@ def parse_seq(fn: str, seq) -> tuple[tuple[int, int, int], bool]:
 def _angles(fn: str, angles, degrees: bool):
     angles = float_input(fn, "angles", angles, (3,))
     return jnp.deg2rad(angles) if degrees else angles
+
+
+def _entries_product(A: list, B: list) -> list:
+    """The product of two 3x3 matrices given as nested lists of arrays and the Python ints
+    0 and 1 (see `axis_rotation_entries`); products with 0 and 1 are done at trace time."""
+
+    def times(x, y):
+        if isinstance(x, int) and x == 0 or isinstance(y, int) and y == 0:
+            return 0
+        if isinstance(x, int) and x == 1:
+            return y
+        if isinstance(y, int) and y == 1:
+            return x
+        return x * y
+
+    def plus(x, y):
+        if isinstance(x, int) and x == 0:
+            return y
+        if isinstance(y, int) and y == 0:
+            return x
+        return x + y
+
+    out = [[0, 0, 0], [0, 0, 0], [0, 0, 0]]
+    for r in range(3):
+        for col in range(3):
+            for k in range(3):
+                out[r][col] = plus(out[r][col], times(A[r][k], B[k][col]))
+    return out
 
 
 def euler_to_matrix(
@@ -66,10 +94,17 @@ def euler_to_matrix(
     axes, intrinsic = parse_seq("euler_to_matrix", seq)
     angles = _angles("euler_to_matrix", angles, degrees)
     c, s = jnp.cos(angles), jnp.sin(angles)
-    Rs = [axis_rotation(ax, c[..., n], s[..., n]) for n, ax in enumerate(axes)]
+    # The product of the three elementary rotations, entry by entry with the zeros and ones
+    # dropped at trace time (12 multiplications, no batched 3x3 matmuls).
+    Rs = [axis_rotation_entries(ax, c[..., n], s[..., n]) for n, ax in enumerate(axes)]
     if intrinsic:
-        return Rs[0] @ Rs[1] @ Rs[2]
-    return Rs[2] @ Rs[1] @ Rs[0]
+        M = _entries_product(_entries_product(Rs[0], Rs[1]), Rs[2])
+    else:
+        M = _entries_product(_entries_product(Rs[2], Rs[1]), Rs[0])
+    zero = jnp.zeros_like(c[..., 0])
+    return jnp.stack(
+        [jnp.stack([zero + e if isinstance(e, int) else e for e in row], -1) for row in M], -2
+    )
 
 
 def _axis_quat(axis: int, half):
@@ -161,8 +196,10 @@ def quat_to_euler(
     else:
         # Rotating the quaternion by 45 degrees about j turns Tait–Bryan into proper Euler.
         a, b, c, d = w - qj, qi + qk, qj + w, qk - qi
-    n_ab = safe_norm(jnp.stack([a, b], -1))
-    n_cd = safe_norm(jnp.stack([c, d], -1))
+    # hypot with a zero gradient at 0 (safe_sqrt is safe_norm of the pair, without
+    # stacking the pair into an array that XLA:CPU would reduce in a separate kernel).
+    n_ab = safe_sqrt(a * a + b * b)
+    n_cd = safe_sqrt(c * c + d * d)
     mid = 2.0 * safe_atan2(n_cd, n_ab)
     tol = _lock_tolerance(q.dtype)
     lock0 = mid <= tol

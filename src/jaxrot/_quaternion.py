@@ -47,8 +47,10 @@ def _conj(q):
 
 
 def _normalize(q):
-    # Zero has no direction: 0/0 gives NaN on purpose.
-    return q / jnp.sqrt(jnp.sum(q * q, axis=-1, keepdims=True))
+    # Zero has no direction: 0/0 gives NaN on purpose. The sum is written out because
+    # XLA:CPU runs jnp.sum over a length-4 axis as a separate, much slower kernel.
+    w, x, y, z = _parts(q)
+    return q / jnp.sqrt(w * w + x * x + y * y + z * z)[..., None]
 
 
 def _canonical(q):
@@ -261,10 +263,16 @@ def quat_rotate(
     v = float_input("quat_rotate", "v", v, (3,))
     check_broadcast("quat_rotate", ("q", "v"), q.shape[:-1], v.shape[:-1])
     q, v = common_float(q, v)
-    w, u = q[..., :1], q[..., 1:]
-    n2 = jnp.sum(q * q, axis=-1, keepdims=True)
-    uv = _cross(u, v)
-    return v + (2.0 / n2) * (w * uv + _cross(u, uv))
+    # Component-wise: XLA:CPU turns a sum over a length-4 axis into a separate, slow
+    # reduction kernel, and fuses explicit arithmetic into one loop.
+    w, x, y, z = _parts(q)
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    c0, c1, c2 = y * v2 - z * v1, z * v0 - x * v2, x * v1 - y * v0  # u x v
+    d0 = w * c0 + (y * c2 - z * c1)  # w (u x v) + u x (u x v)
+    d1 = w * c1 + (z * c0 - x * c2)
+    d2 = w * c2 + (x * c1 - y * c0)
+    return jnp.stack([v0 + s * d0, v1 + s * d1, v2 + s * d2], -1)
 
 
 def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"]:
@@ -397,14 +405,14 @@ def quat_from_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
 
 def _log_unit(q):
     """Rotation vector of a unit quaternion with w >= 0 (no checks)."""
-    w, v = q[..., 0], q[..., 1:]
-    s2 = jnp.sum(v * v, axis=-1)
-    return v * atan_ratio(s2, w)[..., None]
+    w, x, y, z = _parts(q)
+    s2 = x * x + y * y + z * z  # written out: see _normalize
+    return q[..., 1:] * atan_ratio(s2, w)[..., None]
 
 
 def _exp_unit(v):
     """Unit quaternion of a rotation vector (no checks)."""
-    t2 = jnp.sum(v * v, axis=-1)
+    t2 = v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2]  # see _normalize
     return jnp.concatenate([cos_half(t2)[..., None], v * sinc_half(t2)[..., None]], -1)
 
 
@@ -438,10 +446,28 @@ def quat_slerp(
     t = float_input("quat_slerp", "t", t)
     check_broadcast("quat_slerp", ("q0", "q1", "t"), q0.shape[:-1], q1.shape[:-1], t.shape)
     q0, q1, t = common_float(q0, q1, t)
-    q0, q1 = _normalize(q0), _normalize(q1)
-    d = _hamilton(_conj(q0), q1)
-    d = jnp.where(d[..., :1] < 0, -d, d)
-    return _hamilton(q0, _exp_unit(t[..., None] * _log_unit(d)))
+    # With unit a = q0/|q0|, b = ±q1/|q1| and d = a* b = (d0, dv): a exp(t log d) = a (c, m dv)
+    # = c a + m (b - d0 a), since a (0, dv) = a (a* b - d0) = b - d0 a. So the result is
+    # alpha q0 + beta q1 with two scalars per rotation: one pass over q0 and q1, no
+    # quaternion products or intermediate arrays of quaternions.
+    a0, a1, a2, a3 = _parts(q0)
+    b0, b1, b2, b3 = _parts(q1)
+    na = 1.0 / jnp.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
+    nb = 1.0 / jnp.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3)
+    nab = na * nb
+    d0 = (a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3) * nab
+    d1 = (a0 * b1 - b0 * a1 - (a2 * b3 - a3 * b2)) * nab
+    d2 = (a0 * b2 - b0 * a2 - (a3 * b1 - a1 * b3)) * nab
+    d3 = (a0 * b3 - b0 * a3 - (a1 * b2 - a2 * b1)) * nab
+    sign = jnp.where(d0 < 0, -1.0, 1.0)  # the short way round
+    d0 = d0 * sign
+    s2 = d1 * d1 + d2 * d2 + d3 * d3
+    k = t * atan_ratio(s2, d0)  # t log d = k dv
+    theta2 = k * k * s2
+    m = k * sinc_half(theta2)
+    alpha = (cos_half(theta2) - m * d0) * na
+    beta = m * sign * nb
+    return alpha[..., None] * q0 + beta[..., None] * q1
 
 
 def quat_random(
