@@ -47,10 +47,8 @@ def _conj(q):
 
 
 def _normalize(q):
-    # Zero has no direction: 0/0 gives NaN on purpose. The sum is written out because
-    # XLA:CPU runs jnp.sum over a length-4 axis as a separate, much slower kernel.
-    w, x, y, z = _parts(q)
-    return q / jnp.sqrt(w * w + x * x + y * y + z * z)[..., None]
+    # Zero has no direction: 0/0 gives NaN on purpose.
+    return q / jnp.sqrt(jnp.sum(q * q, axis=-1, keepdims=True))
 
 
 def _canonical(q):
@@ -405,14 +403,14 @@ def quat_from_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
 
 def _log_unit(q):
     """Rotation vector of a unit quaternion with w >= 0 (no checks)."""
-    w, x, y, z = _parts(q)
-    s2 = x * x + y * y + z * z  # written out: see _normalize
-    return q[..., 1:] * atan_ratio(s2, w)[..., None]
+    w, v = q[..., 0], q[..., 1:]
+    s2 = jnp.sum(v * v, axis=-1)
+    return v * atan_ratio(s2, w)[..., None]
 
 
 def _exp_unit(v):
     """Unit quaternion of a rotation vector (no checks)."""
-    t2 = v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2]  # see _normalize
+    t2 = jnp.sum(v * v, axis=-1)
     return jnp.concatenate([cos_half(t2)[..., None], v * sinc_half(t2)[..., None]], -1)
 
 
