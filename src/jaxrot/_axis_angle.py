@@ -8,11 +8,11 @@ from jaxtyping import Array, ArrayLike, Float
 from ._numerics import (
     check_broadcast,
     common_float,
+    cos_half,
     float_input,
-    one_minus_cos_over_sq,
     safe_atan2,
     safe_norm,
-    sinc,
+    sinc_half,
 )
 from ._quaternion import _canonical, _exp_unit, _log_unit, _normalize, matrix_to_quat
 
@@ -189,16 +189,20 @@ def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     # Written out: XLA:CPU runs jnp.sum over a length-3 axis as a separate, slower kernel.
     t2 = x * x + y * y + z * z
-    a = sinc(t2)[..., None]
-    b = one_minus_cos_over_sq(t2)[..., None]
-    # I + a S_v + b (v vᵀ - θ² I), written out.
-    c = 1.0 - b[..., 0] * t2
-    a, b = a[..., 0], b[..., 0]
+    # Through the unit quaternion (cos(θ/2), sin(θ/2)/θ v): the same matrix, with sin and
+    # cos of one half angle (XLA:CPU's sin and cos are slow, and cos_half and sinc_half
+    # share the argument) instead of sin θ and sin(θ/2). R = I + 2 w S_u + 2 S_u².
+    w = cos_half(t2)
+    k = sinc_half(t2)
+    u0, u1, u2 = k * x, k * y, k * z
+    xx, yy, zz = 2.0 * u0 * u0, 2.0 * u1 * u1, 2.0 * u2 * u2
+    xy, xz, yz = 2.0 * u0 * u1, 2.0 * u0 * u2, 2.0 * u1 * u2
+    wx, wy, wz = 2.0 * w * u0, 2.0 * w * u1, 2.0 * w * u2
     return jnp.stack(
         [
-            jnp.stack([c + b * x * x, b * x * y - a * z, b * x * z + a * y], -1),
-            jnp.stack([b * x * y + a * z, c + b * y * y, b * y * z - a * x], -1),
-            jnp.stack([b * x * z - a * y, b * y * z + a * x, c + b * z * z], -1),
+            jnp.stack([1.0 - (yy + zz), xy - wz, xz + wy], -1),
+            jnp.stack([xy + wz, 1.0 - (xx + zz), yz - wx], -1),
+            jnp.stack([xz - wy, yz + wx, 1.0 - (xx + yy)], -1),
         ],
         -2,
     )

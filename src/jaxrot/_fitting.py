@@ -23,7 +23,7 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ._axis_angle import rotvec_to_matrix, rotvec_to_quat
-from ._linalg import skew
+from ._linalg import polar_rotation, top_eigenvector
 from ._numerics import _fmt_shape, as_float, common_float, default_atol, taylor_threshold
 from ._quaternion import (
     matrix_to_quat,
@@ -100,79 +100,6 @@ def _weighted_moments(src, dst, w, center: bool):
     dst_c = dst - mu_dst[..., None, :]
     h = jnp.einsum("...n,...ni,...nj->...ij", w, dst_c, src_c) / wsafe[..., None, None]
     return wsum, wsafe, mu_src, mu_dst, src_c, dst_c, h
-
-
-# --------------------------------------------------------------------------------------
-# Safe-gradient helpers local to this module (candidates for `_numerics.py`).
-#
-# `jnp.linalg.svd` / `jnp.linalg.eigh` differentiate *every* singular/eigen vector, with
-# factors 1/(s_i^2 - s_j^2); these are infinite as soon as two singular values repeat
-# (isotropic clouds, 180-degree rotations), even though the rotation that we extract is
-# perfectly smooth there. The custom JVPs below differentiate only what we return.
-# --------------------------------------------------------------------------------------
-
-
-def _safe_reciprocal(m, scale):
-    """1/m where |m| is well above rounding level relative to `scale`, else 0
-    (a pseudo-inverse: the derivative is undefined there, and we return the
-    minimum-norm one instead of inf)."""
-    tiny = 64 * jnp.finfo(m.dtype).eps * scale
-    ok = jnp.abs(m) > tiny
-    return jnp.where(ok, 1.0 / jnp.where(ok, m, 1.0), 0.0)
-
-
-@jax.custom_jvp
-def _rotation_from_covariance(h: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch 3 3"]:
-    # Kabsch 1976 / Arun et al. 1987 / Umeyama 1991: argmax_R tr(R^T H) over SO(3) is
-    # U diag(1, 1, d) V^T with H = U S V^T and d = det(U V^T). Without the last-axis flip
-    # the maximiser over O(3) may be a reflection (det -1); diag(1, 1, -1) is the 3-D
-    # counterpart of the notes' reflection T_alpha, composed in so that det R = +1.
-    u, _, vt = jnp.linalg.svd(h)
-    d = jnp.where(jnp.linalg.det(u) * jnp.linalg.det(vt) < 0, -1.0, 1.0).astype(h.dtype)
-    u = u.at[..., :, 2].multiply(d[..., None])
-    return u @ vt
-
-
-@_rotation_from_covariance.defjvp
-def _rotation_from_covariance_jvp(primals, tangents):
-    (h,), (dh,) = primals, tangents
-    u, s, vt = jnp.linalg.svd(h)
-    d = jnp.where(jnp.linalg.det(u) * jnp.linalg.det(vt) < 0, -1.0, 1.0).astype(h.dtype)
-    u = u.at[..., :, 2].multiply(d[..., None])
-    r = u @ vt
-    # H = R P with P = R^T H = V diag(s1, s2, d s3) V^T symmetric. Differentiating,
-    # R^T dH - dH^T R = Omega P + P Omega with dR = R Omega, Omega = S_omega, and
-    # S_w P + P S_w = S_{(tr P I - P) w}, so omega = (tr P I - P)^{-1} vee(R^T dH - dH^T R).
-    p = jnp.stack([s[..., 0], s[..., 1], d * s[..., 2]], axis=-1)
-    m = jnp.sum(p, axis=-1, keepdims=True) - p
-    a = jnp.swapaxes(r, -1, -2) @ dh
-    a = a - jnp.swapaxes(a, -1, -2)
-    a_vec = jnp.stack([a[..., 2, 1], a[..., 0, 2], a[..., 1, 0]], axis=-1)
-    v = jnp.swapaxes(vt, -1, -2)
-    coeff = jnp.einsum("...ji,...j->...i", v, a_vec) * _safe_reciprocal(m, s[..., :1])
-    omega = jnp.einsum("...ij,...j->...i", v, coeff)
-    return r, r @ skew(omega)
-
-
-@jax.custom_jvp
-def _top_eigenvector(n: Float[Array, "*batch 4 4"]) -> Float[Array, "*batch 4"]:
-    _, vecs = jnp.linalg.eigh(n)
-    return vecs[..., :, -1]
-
-
-@_top_eigenvector.defjvp
-def _top_eigenvector_jvp(primals, tangents):
-    (n,), (dn,) = primals, tangents
-    vals, vecs = jnp.linalg.eigh(n)
-    top = vecs[..., :, -1]
-    # First-order perturbation of a simple eigenvector:
-    # dv = sum_{j != top} v_j (v_j^T dN v) / (lambda_top - lambda_j).
-    dn = 0.5 * (dn + jnp.swapaxes(dn, -1, -2))
-    proj = jnp.einsum("...ij,...ik,...k->...j", vecs, dn, top)
-    gap = vals[..., -1:] - vals
-    scale = jnp.max(jnp.abs(vals), axis=-1, keepdims=True)
-    coeff = proj * _safe_reciprocal(gap, scale).at[..., -1].set(0.0)
-    return top, jnp.einsum("...ij,...j->...i", vecs, coeff)
 
 
 # --------------------------------------------------------------------------------------
@@ -287,7 +214,11 @@ def kabsch(
     """
     src, dst, w = _points_input("kabsch", src, dst, weights)
     h = _weighted_moments(src, dst, w, center)[-1]
-    return _rotation_from_covariance(h)
+    # Kabsch 1976 / Arun et al. 1987 / Umeyama 1991: argmax_R tr(Rᵀ H) over SO(3) is
+    # U diag(1, 1, d) Vᵀ with d = det(U Vᵀ). Without the last-axis flip the maximiser over
+    # O(3) may be a reflection (det -1); diag(1, 1, -1) is the 3-D counterpart of the notes'
+    # reflection T_alpha, composed in so that det R = +1 (see `project_to_rotation`).
+    return polar_rotation(h)
 
 
 def _horn_matrix(src, dst, w):
@@ -346,12 +277,12 @@ def horn(
     src, dst, w = _points_input("horn", src, dst, weights)
     _, wsafe, _, _, src_c, dst_c, _ = _weighted_moments(src, dst, w, center)
     n = _horn_matrix(src_c, dst_c, w / wsafe[..., None])
-    return quat_canonicalize(_top_eigenvector(n))
+    return quat_canonicalize(top_eigenvector(n))
 
 
 def _umeyama_core(src, dst, w, center: bool, with_scale: bool):
     _, wsafe, mu_src, mu_dst, src_c, _, h = _weighted_moments(src, dst, w, center)
-    r = _rotation_from_covariance(h)
+    r = polar_rotation(h)
     if with_scale:
         var_src = jnp.einsum("...n,...ni,...ni->...", w, src_c, src_c) / wsafe
         # tr(R^T H) = s1 + s2 + d s3 >= 0; zero-variance src leaves the scale undefined.

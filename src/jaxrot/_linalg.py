@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ._numerics import check_broadcast, check_shape, default_atol, float_input
+from ._numerics import check_broadcast, check_shape, default_atol, float_input, safe_reciprocal
 
 
 def skew(x: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
@@ -133,6 +134,62 @@ def is_rotation(
     return is_orthogonal(M, atol=atol) & (jnp.abs(det - 1.0) <= atol * M.shape[-1])
 
 
+# `jnp.linalg.svd` / `eigh` differentiate *every* singular or eigen vector, with factors
+# 1/(s_i^2 - s_j^2) that are infinite as soon as two singular values repeat: at every
+# rotation matrix, for isotropic point clouds, at half-turns. What we return (the polar
+# factor, the top eigenvector) is smooth there, so we differentiate only that.
+
+
+@jax.custom_jvp
+def polar_rotation(M):
+    """U diag(1, ..., 1, d) Vᵀ with M = U Σ Vᵀ and d = det(U Vᵀ) (no checks)."""
+    U, _, Vt = jnp.linalg.svd(M, full_matrices=False)
+    return U.at[..., :, -1].multiply(_reflection_sign(U, Vt)[..., None]) @ Vt
+
+
+def _reflection_sign(U, Vt):
+    d = jnp.sign(jnp.linalg.det(U @ Vt))
+    return jnp.where(d == 0, 1.0, d)
+
+
+@polar_rotation.defjvp
+def _polar_rotation_jvp(primals, tangents):
+    (M,), (dM,) = primals, tangents
+    U, s, Vt = jnp.linalg.svd(M, full_matrices=False)
+    d = _reflection_sign(U, Vt)[..., None]
+    Uf = U.at[..., :, -1].multiply(d)
+    sf = s.at[..., -1].multiply(d[..., 0])
+    # With U' = U D and s' = D s, M = U' diag(s') Vᵀ = R P, P = V diag(s') Vᵀ symmetric,
+    # R = U' Vᵀ. From dM = dR P + R dP with dR = R Ω (Ω antisymmetric):
+    # Vᵀ(Ω P + P Ω)V = X - Xᵀ with X = U'ᵀ dM V, so Ω̂_ij = (X_ij - X_ji) / (s'_i + s'_j).
+    X = jnp.swapaxes(Uf, -1, -2) @ dM @ jnp.swapaxes(Vt, -1, -2)
+    denom = sf[..., :, None] + sf[..., None, :]
+    omega = (X - jnp.swapaxes(X, -1, -2)) * safe_reciprocal(denom, s[..., :1, None])
+    R = Uf @ Vt
+    return R, Uf @ omega @ Vt
+
+
+@jax.custom_jvp
+def top_eigenvector(N):
+    """The unit eigenvector of the largest eigenvalue of symmetric N (no checks)."""
+    return jnp.linalg.eigh(N)[1][..., :, -1]
+
+
+@top_eigenvector.defjvp
+def _top_eigenvector_jvp(primals, tangents):
+    (N,), (dN,) = primals, tangents
+    vals, vecs = jnp.linalg.eigh(N)
+    top = vecs[..., :, -1]
+    # First-order perturbation of a simple eigenvector:
+    # dv = sum_{j != top} v_j (v_jᵀ dN v) / (lambda_top - lambda_j).
+    dN = 0.5 * (dN + jnp.swapaxes(dN, -1, -2))
+    proj = jnp.einsum("...ij,...ik,...k->...j", vecs, dN, top)
+    gap = vals[..., -1:] - vals
+    scale = jnp.max(jnp.abs(vals), axis=-1, keepdims=True)
+    coeff = proj * safe_reciprocal(gap, scale).at[..., -1].set(0.0)
+    return top, jnp.einsum("...ij,...j->...i", vecs, coeff)
+
+
 def project_to_rotation(M: Float[ArrayLike, "*batch n n"]) -> Float[Array, "*batch n n"]:
     r"""The rotation nearest to `M` in the Frobenius norm.
 
@@ -140,6 +197,11 @@ def project_to_rotation(M: Float[ArrayLike, "*batch n n"]) -> Float[Array, "*bat
     with $d = \det(U V^T)$: the sign fix flips the least significant direction so that the
     result never contains a reflection (Kabsch 1976; Higham 1986). For $M \in SO(n)$ the
     result is $M$.
+
+    The derivative is that of the polar factor, $dR = R\,\Omega$ with
+    $\hat\Omega_{ij} = (X_{ij} - X_{ji}) / (\sigma'_i + \sigma'_j)$ in the singular basis
+    (Higham 1986), so it is finite at rotation matrices, where the singular values repeat;
+    where $\sigma'_i + \sigma'_j = 0$ (not differentiable) that term is set to 0.
 
     **Arguments:**
 
@@ -151,11 +213,4 @@ def project_to_rotation(M: Float[ArrayLike, "*batch n n"]) -> Float[Array, "*bat
     """
     M = float_input("project_to_rotation", "M", M)
     _check_square("project_to_rotation", "M", M)
-    U, _, Vt = jnp.linalg.svd(M, full_matrices=False)
-    d = jnp.sign(jnp.linalg.det(U @ Vt))
-    # sign(0) only happens for NaN-free singular input; treat it as +1.
-    d = jnp.where(d == 0, 1.0, d)
-    scale = jnp.concatenate(
-        [jnp.ones(M.shape[:-2] + (M.shape[-1] - 1,), M.dtype), d[..., None]], axis=-1
-    )
-    return (U * scale[..., None, :]) @ Vt
+    return polar_rotation(M)

@@ -226,6 +226,35 @@ def atan_ratio(s2, w):
     return jnp.where(small, series, exact)
 
 
+def half_cot_term(theta2):
+    r"""(1 - (θ/2) cot(θ/2)) / θ² = 1/θ² - (1 + cos θ) / (2 θ sin θ), as a function of θ².
+
+    The θ² coefficient of the inverse SO(3) Jacobians. Series from the Bernoulli
+    expansion x cot x = 1 - x²/3 - x⁴/45 - 2x⁶/945 - ... with x = θ/2. The exact branch
+    has a pole at θ = 2π (sin(θ/2) = 0) and is finite everywhere on [0, 2π).
+    """
+
+    def series(t2):
+        return 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
+
+    def exact(t2):
+        h = 0.5 * jnp.sqrt(t2)
+        return (1.0 - h * jnp.cos(h) / jnp.sin(h)) / t2
+
+    return series_or_exact(theta2, series, exact)
+
+
+def safe_reciprocal(m, scale):
+    """1/m where |m| is well above rounding level relative to `scale`, else 0.
+
+    Used for the spectral gaps in derivatives of SVD/eigen factors: where a gap closes the
+    derivative is undefined, and the minimum-norm (pseudo-inverse) choice 0 replaces inf.
+    """
+    tiny = 64 * jnp.finfo(m.dtype).eps * scale
+    ok = jnp.abs(m) > tiny
+    return jnp.where(ok, 1.0 / jnp.where(ok, m, 1.0), 0.0)
+
+
 def wrap_angle(x):
     """Wrap to (-pi, pi]."""
     two_pi = 2.0 * jnp.pi

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
+from ._linalg import top_eigenvector
 from ._numerics import (
     atan_ratio,
     check_broadcast,
@@ -592,5 +593,4 @@ def quat_mean(
         check_broadcast("quat_mean", ("q", "weights"), q.shape[:-2], weights.shape[:-1])
         q, weights = common_float(q, weights)
     M = jnp.einsum("...n,...ni,...nj->...ij", weights, q, q)
-    _, vecs = jnp.linalg.eigh(M)
-    return _canonical(vecs[..., :, -1])
+    return _canonical(top_eigenvector(M))

@@ -1,0 +1,451 @@
+"""Jacobians of rotation parameterisations, gimbal-lock analysis and SO(3) tangent Jacobians.
+
+Two kinds of Jacobian live here.
+
+* **Parameterisation Jacobians**, built by autodiff of the library's own conversions:
+  `euler_jacobian` (∂vec(R)/∂θ) and `euler_rate_matrix` (the matrix E with ω = E θ̇),
+  and the same for quaternions (`quat_jacobian`, `quat_rate_matrix`) and rotation
+  vectors (`rotvec_jacobian`, `rotvec_rate_matrix`). Their singular values
+  (`singular_values`, `numerical_rank`, `gimbal_lock_margin`) show gimbal lock: the
+  Euler rate matrix loses rank at the lock, the quaternion and rotation-vector ones
+  do not (for |v| < 2π).
+* **SO(3) tangent Jacobians** in closed form: `so3_left_jacobian`, `so3_right_jacobian`
+  and their inverses (Chirikjian 2011, "Stochastic Models, Information Theory, and Lie
+  Groups", vol. 2; Barfoot 2017, "State Estimation for Robotics", ch. 7), with
+  small-angle series taken from `_numerics`.
+
+Conventions: `vec(R)` is the row-major flatten of R, `vec(R)[3 i + j] = R[i, j]`;
+the space (fixed-frame) angular velocity is ω̂ = Ṙ Rᵀ, the body angular velocity is
+ω̂ = Rᵀ Ṙ, with `skew(ω) = ω̂`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float, Int
+
+from ._axis_angle import rotvec_to_matrix
+from ._euler import euler_to_matrix, parse_seq
+from ._linalg import skew, vee
+from ._numerics import (
+    float_input,
+    half_cot_term,
+    one_minus_cos_over_sq,
+    theta_minus_sin_over_cube,
+)
+from ._quaternion import quat_to_matrix
+
+# --------------------------------------------------------------------------------------
+# Shared machinery
+# --------------------------------------------------------------------------------------
+
+_FRAMES = ("space", "body")
+
+
+def _check_seq(fn: str, seq) -> str:
+    parse_seq(fn, seq)  # trace-time ValueError naming the 24 valid conventions
+    return seq
+
+
+def _check_frame(fn: str, frame) -> str:
+    if frame not in _FRAMES:
+        raise ValueError(f"{fn}: argument `frame` must be 'space' or 'body', got {frame!r}")
+    return frame
+
+
+def _partials(to_matrix: Callable, x):
+    r"""R = to_matrix(x) and ∂R/∂x_j stacked last: shapes (..., 3, 3) and (..., 3, 3, n).
+
+    `to_matrix` must act independently on each batch element (all conversions do), so
+    one forward-mode pass per coordinate, shared over the whole batch, gives every
+    partial derivative.
+    """
+    n = x.shape[-1]
+    R, jvp = jax.linearize(to_matrix, x)
+    eye = jnp.eye(n, dtype=x.dtype).reshape((n,) + (1,) * (x.ndim - 1) + (n,))
+    basis = jnp.broadcast_to(eye, (n,) + x.shape)
+    dR = jax.vmap(jvp)(basis)  # (n, ..., 3, 3)
+    return R, jnp.moveaxis(dR, 0, -1)
+
+
+def _flat_jacobian(to_matrix: Callable, x):
+    _, dR = _partials(to_matrix, x)
+    return dR.reshape(dR.shape[:-3] + (9, dR.shape[-1]))
+
+
+def _rate_matrix(to_matrix: Callable, x, frame: str):
+    r"""Columns vee(∂R/∂x_j Rᵀ) (space) or vee(Rᵀ ∂R/∂x_j) (body): shape (..., 3, n)."""
+    R, dR = _partials(to_matrix, x)
+    dR = jnp.moveaxis(dR, -1, -3)  # (..., n, 3, 3)
+    Rb = R[..., None, :, :]
+    if frame == "space":
+        omega_hat = dR @ jnp.swapaxes(Rb, -1, -2)
+    else:
+        omega_hat = jnp.swapaxes(Rb, -1, -2) @ dR
+    return jnp.swapaxes(vee(omega_hat), -1, -2)
+
+
+# --------------------------------------------------------------------------------------
+# Euler angles
+# --------------------------------------------------------------------------------------
+
+
+def euler_jacobian(
+    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz"
+) -> Float[Array, "*batch 9 3"]:
+    r"""Jacobian of the rotation matrix with respect to the Euler angles, by autodiff.
+
+    $$J = \frac{\partial\, \mathrm{vec}(R)}{\partial \theta}, \qquad
+    J_{3i + j,\, k} = \frac{\partial R_{ij}}{\partial \theta_k},$$
+
+    with `R = euler_to_matrix(angles, seq)` and `vec` the row-major flatten
+    (`R.reshape(..., 9)`). Since ∂R/∂θ_k = ω̂_k R with ω_k the k-th column of the rate
+    matrix E, ‖J u‖ = √2 ‖E u‖: J has the singular values of E times √2 and the same
+    rank (2 at gimbal lock, 3 elsewhere); see [`jaxrot.euler_rate_matrix`][].
+
+    **Arguments:**
+
+    - `angles`: Euler angles in radians, shape `(..., 3)`, in the order of the letters.
+    - `seq`: one of the 24 conventions (lowercase extrinsic, uppercase intrinsic).
+
+    **Returns:**
+
+    `J` of shape `(..., 9, 3)`.
+    """
+    seq = _check_seq("euler_jacobian", seq)
+    angles = float_input("euler_jacobian", "angles", angles, (3,))
+    return _flat_jacobian(lambda a: euler_to_matrix(a, seq), angles)
+
+
+def euler_rate_matrix(
+    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz", *, frame: str = "space"
+) -> Float[Array, "*batch 3 3"]:
+    r"""The matrix E mapping Euler-angle rates to angular velocity, ω = E θ̇, by autodiff.
+
+    With R = `euler_to_matrix(angles, seq)`, column k of E is
+
+    $$E_{:,k} = \mathrm{vee}\Big(\frac{\partial R}{\partial \theta_k} R^\top\Big)
+    \ \text{(space frame, } \hat\omega = \dot R R^\top),\qquad
+    E_{:,k} = \mathrm{vee}\Big(R^\top \frac{\partial R}{\partial \theta_k}\Big)
+    \ \text{(body frame, } \hat\omega = R^\top \dot R).$$
+
+    E_body = Rᵀ E_space, so both frames have the same singular values. For example, for
+    "xyz" (R = R_z(c) R_y(b) R_x(a)) the space-frame matrix is
+    E = [R_z(c) R_y(b) e_x, R_z(c) e_y, e_z], with |det E| = |cos b|; for proper
+    sequences |det E| = |sin b|. E is singular exactly at gimbal lock.
+
+    **Arguments:**
+
+    - `angles`: Euler angles in radians, shape `(..., 3)`.
+    - `seq`: one of the 24 conventions.
+    - `frame`: `"space"` (angular velocity in the fixed frame) or `"body"` (in the
+      rotated frame). Anything else raises `ValueError`.
+
+    **Returns:**
+
+    `E` of shape `(..., 3, 3)`.
+    """
+    seq = _check_seq("euler_rate_matrix", seq)
+    frame = _check_frame("euler_rate_matrix", frame)
+    angles = float_input("euler_rate_matrix", "angles", angles, (3,))
+    return _rate_matrix(lambda a: euler_to_matrix(a, seq), angles, frame)
+
+
+def gimbal_lock_margin(
+    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz"
+) -> Float[Array, "*batch"]:
+    r"""Distance from gimbal lock: the smallest singular value of the rate matrix E.
+
+    In closed form (θ₂ the middle angle),
+
+    $$\sigma_{\min}(E) = \sqrt{1 - |\sin\theta_2|}\ \text{(Tait–Bryan)},\qquad
+    \sigma_{\min}(E) = \sqrt{1 - |\cos\theta_2|}\ \text{(proper Euler)},$$
+
+    because the columns of E are unit vectors, the first and the third meet at an
+    angle whose cosine is ±sin θ₂ (resp. ±cos θ₂), and both are orthogonal to the
+    second. The margin is 0 exactly at gimbal lock and 1 farthest from it; the same in
+    the space and the body frame. It is computed by SVD of [`jaxrot.euler_rate_matrix`][], not
+    from the closed form, so it is a check on the conversion itself.
+
+    **Arguments:**
+
+    - `angles`: Euler angles in radians, shape `(..., 3)`.
+    - `seq`: one of the 24 conventions.
+
+    **Returns:**
+
+    The margin, shape `(...)`, in [0, 1].
+    """
+    seq = _check_seq("gimbal_lock_margin", seq)
+    angles = float_input("gimbal_lock_margin", "angles", angles, (3,))
+    E = _rate_matrix(lambda a: euler_to_matrix(a, seq), angles, "space")
+    return singular_values(E)[..., -1]
+
+
+# --------------------------------------------------------------------------------------
+# Quaternions and rotation vectors
+# --------------------------------------------------------------------------------------
+
+
+def quat_jacobian(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 9 4"]:
+    r"""Jacobian of `quat_to_matrix` with respect to the quaternion, by autodiff.
+
+    $$J_{3i + j,\, k} = \frac{\partial R_{ij}}{\partial q_k},\qquad
+    R = \mathrm{quat\_to\_matrix}(q),\ q = [w, x, y, z].$$
+
+    [`jaxrot.quat_to_matrix`][] is scale invariant, so J q = 0 and the rank is at most 3; it is
+    exactly 3 for every non-zero q (no gimbal lock): J has singular values 2√2/|q|
+    (three times) and 0.
+
+    **Arguments:**
+
+    - `q`: quaternion, shape `(..., 4)`, any non-zero norm.
+
+    **Returns:**
+
+    `J` of shape `(..., 9, 4)`.
+    """
+    q = float_input("quat_jacobian", "q", q, (4,))
+    return _flat_jacobian(quat_to_matrix, q)
+
+
+def quat_rate_matrix(
+    q: Float[ArrayLike, "*batch 4"], *, frame: str = "space"
+) -> Float[Array, "*batch 3 4"]:
+    r"""The quaternion's tangent Jacobian G with ω = G q̇, by autodiff of `quat_to_matrix`.
+
+    Column k is vee(∂R/∂q_k Rᵀ) (space) or vee(Rᵀ ∂R/∂q_k) (body). For a unit
+    quaternion q = [q₀, q_v] this is the classical
+
+    $$G_{\text{space}}(q) = 2\,[-q_v,\ q_0 I + S_{q_v}],\qquad
+    G_{\text{body}}(q) = 2\,[-q_v,\ q_0 I - S_{q_v}],$$
+
+    i.e. ω = 2 vec(q̇ q*) and ω = 2 vec(q* q̇). For any non-zero q the result is
+    G(q/|q|)/|q| (the radial direction does not change R), so G Gᵀ = 4/|q|² I: three
+    equal singular values 2/|q|, rank 3 everywhere. This is the notes' "nonsingular".
+
+    **Arguments:**
+
+    - `q`: quaternion, shape `(..., 4)`.
+    - `frame`: `"space"` or `"body"`.
+
+    **Returns:**
+
+    `G` of shape `(..., 3, 4)`.
+    """
+    frame = _check_frame("quat_rate_matrix", frame)
+    q = float_input("quat_rate_matrix", "q", q, (4,))
+    return _rate_matrix(quat_to_matrix, q, frame)
+
+
+def rotvec_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 9 3"]:
+    r"""Jacobian of `rotvec_to_matrix` (the exponential map) with respect to v, by autodiff.
+
+    $$J_{3i + j,\, k} = \frac{\partial\, \exp(\hat v)_{ij}}{\partial v_k}.$$
+
+    Its singular values are √2 times those of [`jaxrot.rotvec_rate_matrix`][]; rank 3 for
+    |v| < 2π, rank 1 on the sphere |v| = 2π (where exp(v̂) = I for all directions).
+
+    **Arguments:**
+
+    - `v`: rotation vector (axis times angle in radians), shape `(..., 3)`.
+
+    **Returns:**
+
+    `J` of shape `(..., 9, 3)`.
+    """
+    v = float_input("rotvec_jacobian", "v", v, (3,))
+    return _flat_jacobian(rotvec_to_matrix, v)
+
+
+def rotvec_rate_matrix(
+    v: Float[ArrayLike, "*batch 3"], *, frame: str = "space"
+) -> Float[Array, "*batch 3 3"]:
+    r"""The rotation vector's rate matrix, ω = E v̇, by autodiff of `rotvec_to_matrix`.
+
+    Mathematically E_space = J_l(v) = `so3_left_jacobian(v)` and
+    E_body = J_r(v) = `so3_right_jacobian(v)`; this function computes it by autodiff,
+    so it serves as an independent check of those closed forms. det E = 2(1 − cos θ)/θ²
+    with θ = |v|: rank 3 for |v| < 2π.
+
+    **Arguments:**
+
+    - `v`: rotation vector, shape `(..., 3)`.
+    - `frame`: `"space"` or `"body"`.
+
+    **Returns:**
+
+    `E` of shape `(..., 3, 3)`.
+    """
+    frame = _check_frame("rotvec_rate_matrix", frame)
+    v = float_input("rotvec_rate_matrix", "v", v, (3,))
+    return _rate_matrix(rotvec_to_matrix, v, frame)
+
+
+# --------------------------------------------------------------------------------------
+# Singular values and numerical rank
+# --------------------------------------------------------------------------------------
+
+
+def _check_matrix(fn: str, J):
+    J = float_input(fn, "J", J)
+    if J.ndim < 2:
+        raise ValueError(f"{fn}: argument `J` must have shape (..., m, n), got {J.shape}")
+    return J
+
+
+def singular_values(J: Float[ArrayLike, "*batch m n"]) -> Float[Array, "*batch k"]:
+    r"""Singular values of a (batch of) matrices, in descending order.
+
+    $$J = U \operatorname{diag}(\sigma_1, \dots, \sigma_k) V^T, \qquad
+    \sigma_1 \ge \dots \ge \sigma_k \ge 0, \quad k = \min(m, n).$$
+
+    **Arguments:**
+
+    - `J`: shape `(..., m, n)`.
+
+    **Returns:**
+
+    σ of shape `(..., min(m, n))`, σ₁ ≥ σ₂ ≥ ... ≥ 0. Differentiable (also where
+    singular values repeat, since no singular vectors are returned).
+    """
+    J = _check_matrix("singular_values", J)
+    return jnp.linalg.svd(J, compute_uv=False)
+
+
+def numerical_rank(
+    J: Float[ArrayLike, "*batch m n"], *, rtol: float | None = None
+) -> Int[Array, "*batch"]:
+    r"""Numerical rank: the number of singular values above rtol · σ_max.
+
+    $$\operatorname{rank}(J) = \#\{i : \sigma_i > \mathrm{rtol}\cdot\sigma_1\}.$$
+
+    The default `rtol = max(m, n) · eps(dtype)` is NumPy's `matrix_rank` rule. A rate
+    matrix evaluated at an exactly representable gimbal-lock angle has a smallest
+    singular value of about eps (the rounding of cos(fl(π/2))), below this threshold,
+    so the rank comes out 2 in float32 and float64.
+
+    **Arguments:**
+
+    - `J`: shape `(..., m, n)`.
+    - `rtol`: relative threshold (keyword-only); default as above.
+
+    **Returns:**
+
+    Integer array of shape `(...)`.
+    """
+    J = _check_matrix("numerical_rank", J)
+    m, n = J.shape[-2:]
+    if rtol is None:
+        rtol = max(m, n) * float(jnp.finfo(J.dtype).eps)
+    s = jnp.linalg.svd(J, compute_uv=False)
+    if s.shape[-1] == 0:
+        return jnp.zeros(s.shape[:-1], dtype=jnp.int32)
+    tol = rtol * s[..., :1]
+    return jnp.sum(s > tol, axis=-1).astype(jnp.int32)
+
+
+# --------------------------------------------------------------------------------------
+# SO(3) tangent Jacobians (closed form)
+# --------------------------------------------------------------------------------------
+
+
+def _so3_parts(fn: str, v):
+    v = float_input(fn, "v", v, (3,))
+    S = skew(v)
+    theta2 = jnp.sum(v * v, axis=-1)[..., None, None]
+    eye = jnp.eye(3, dtype=v.dtype)
+    return S, S @ S, theta2, eye
+
+
+def so3_left_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+    r"""Left Jacobian of SO(3), J_l(v), in closed form.
+
+    $$J_l(v) = I + \frac{1 - \cos\theta}{\theta^2} S_v
+    + \frac{\theta - \sin\theta}{\theta^3} S_v^2,\qquad \theta = |v|,$$
+
+    (Chirikjian 2011; Barfoot 2017), with Taylor series near θ = 0. It is the
+    space-frame rate matrix of the exponential map:
+    (d/dt exp(v̂)) exp(v̂)ᵀ = (J_l(v) v̇)^, equivalently
+    exp((v + δ)^) ≈ exp((J_l(v) δ)^) exp(v̂). Smooth for all v (finite values and
+    gradients at 0 and at π); det J_l = 2(1 − cos θ)/θ², singular at θ = 2π k.
+
+    **Arguments:**
+
+    - `v`: rotation vector, shape `(..., 3)`.
+
+    **Returns:**
+
+    `J_l` of shape `(..., 3, 3)`.
+    """
+    S, S2, theta2, eye = _so3_parts("so3_left_jacobian", v)
+    return eye + one_minus_cos_over_sq(theta2) * S + theta_minus_sin_over_cube(theta2) * S2
+
+
+def so3_right_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+    r"""Right Jacobian of SO(3), J_r(v) = J_l(−v) = J_l(v)ᵀ, in closed form.
+
+    $$J_r(v) = I - \frac{1 - \cos\theta}{\theta^2} S_v
+    + \frac{\theta - \sin\theta}{\theta^3} S_v^2.$$
+
+    The body-frame rate matrix of the exponential map: exp(v̂)ᵀ (d/dt exp(v̂)) =
+    (J_r(v) v̇)^, equivalently exp((v + δ)^) ≈ exp(v̂) exp((J_r(v) δ)^).
+
+    **Arguments:**
+
+    - `v`: rotation vector, shape `(..., 3)`.
+
+    **Returns:**
+
+    `J_r` of shape `(..., 3, 3)`.
+    """
+    S, S2, theta2, eye = _so3_parts("so3_right_jacobian", v)
+    return eye - one_minus_cos_over_sq(theta2) * S + theta_minus_sin_over_cube(theta2) * S2
+
+
+def so3_left_jacobian_inv(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+    r"""Inverse of the left Jacobian of SO(3), in closed form.
+
+    $$J_l^{-1}(v) = I - \tfrac12 S_v
+    + \Big(\frac{1}{\theta^2} - \frac{1 + \cos\theta}{2\theta\sin\theta}\Big) S_v^2$$
+
+    (Barfoot 2017), with the series 1/12 + θ²/720 + θ⁴/30240 near 0. It is the
+    derivative of the logarithm: log(exp(δ̂) exp(v̂)) ≈ v + J_l⁻¹(v) δ. Finite, with
+    finite gradients, for |v| < 2π (so on the whole principal range |v| ≤ π that
+    `matrix_to_rotvec` returns); the coefficient has a pole at θ = 2π, where J_l is
+    singular, and grows like 1/(θ (2π − θ)) as θ → 2π.
+
+    **Arguments:**
+
+    - `v`: rotation vector, shape `(..., 3)`, |v| < 2π.
+
+    **Returns:**
+
+    `J_l⁻¹` of shape `(..., 3, 3)`.
+    """
+    S, S2, theta2, eye = _so3_parts("so3_left_jacobian_inv", v)
+    return eye - 0.5 * S + half_cot_term(theta2) * S2
+
+
+def so3_right_jacobian_inv(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+    r"""Inverse of the right Jacobian of SO(3), J_r⁻¹(v) = J_l⁻¹(−v), in closed form.
+
+    $$J_r^{-1}(v) = I + \tfrac12 S_v
+    + \Big(\frac{1}{\theta^2} - \frac{1 + \cos\theta}{2\theta\sin\theta}\Big) S_v^2.$$
+
+    The derivative of the logarithm on the right: log(exp(v̂) exp(δ̂)) ≈ v + J_r⁻¹(v) δ.
+    Same domain as [`jaxrot.so3_left_jacobian_inv`][] (finite for |v| < 2π, pole at 2π).
+
+    **Arguments:**
+
+    - `v`: rotation vector, shape `(..., 3)`, |v| < 2π.
+
+    **Returns:**
+
+    `J_r⁻¹` of shape `(..., 3, 3)`.
+    """
+    S, S2, theta2, eye = _so3_parts("so3_right_jacobian_inv", v)
+    return eye + 0.5 * S + half_cot_term(theta2) * S2
