@@ -339,3 +339,15 @@ def test_bad_input(capsys, monkeypatch, args, stdin, message):
         assert len(err.strip().splitlines()) == 1, err
     assert message in err
     assert "Traceback" not in err
+
+
+def test_non_finite_input_and_bad_atol_are_bad_input(capsys):
+    from jaxrot._cli import main
+
+    matrix = "1 0 0 0 nan 0 0 0 1"
+    assert main(["identify", "--matrix", matrix, "--angles", "0 0 0"]) == 2
+    assert "not a finite number" in capsys.readouterr().err
+    identity = "1 0 0 0 1 0 0 0 1"
+    assert main(["identify", "--matrix", identity, "--angles", "0 0 0", "--atol", "-1"]) == 2
+    assert "--atol must be a positive number" in capsys.readouterr().err
+    assert main(["convert", "--from", "quat", "--to", "matrix", "1", "inf", "0", "0"]) == 2

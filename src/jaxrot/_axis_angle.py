@@ -10,6 +10,7 @@ from ._numerics import (
     common_float,
     cos_half,
     float_input,
+    guarded,
     safe_atan2,
     safe_norm,
     sinc_half,
@@ -137,7 +138,7 @@ def quat_to_axis_angle(
     angle = 2.0 * safe_atan2(s, q[..., 0])
     pos = (s > 0)[..., None]
     e1 = jnp.asarray(_IDENTITY_AXIS, q.dtype)
-    axis = jnp.where(pos, v / jnp.where(pos, s[..., None], 1.0), e1)
+    axis = guarded(pos, lambda n: v / n, s[..., None], e1)
     # NaN input must stay NaN, not fall back to the identity axis.
     axis = jnp.where(jnp.isnan(s)[..., None], jnp.nan, axis)
     if degrees:

@@ -70,7 +70,8 @@ The matrix is 9 numbers row-major, the angles 3 numbers in the order of the lett
 `--matrix -` reads JSON from stdin: a 3x3 matrix, a batch of them (then --angles must be
 a batch too, or one triple for all), or an object {"matrix": ..., "angles": ...}.
 
-exit status: 0 if some convention matches, 1 if none does, 2 for bad input.
+exit status: 0 if some convention matches, 1 if none does, 2 for bad input,
+3 for an internal error.
 
 examples:
   jaxrot identify --matrix '0 -1 0 1 0 0 0 0 1' --angles '0 0 90' --degrees
@@ -82,7 +83,6 @@ examples:
 
 _COUNTS = {"quat": 4, "quat-xyzw": 4, "matrix": 9, "rotvec": 3, "axis-angle": 4, "euler": 3}
 _ALIASES = {"quaternion": "quat", "wxyz": "quat", "xyzw": "quat-xyzw", "axis_angle": "axis-angle"}
-_SEQS = ("xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz")
 # argparse takes `-1e-3`, `-inf` and `-10,20` for options; real options here start with
 # `--` or are `-h`, so any such token is a number.
 _NEGATIVE_NUMBER = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
@@ -115,11 +115,13 @@ def _parse_rep(text: str) -> tuple[str, str | None]:
         valid = ", ".join([*(k for k in _COUNTS if k != "euler"), "euler:SEQ"])
         raise _InputError(f"unknown representation {text!r}; valid: {valid}")
     if name == "euler":
+        from ._euler import _AXIS_SEQUENCES
+
         if not seq:
             raise _InputError(f"{text!r}: give the axis sequence, e.g. euler:xyz or euler:ZYX")
-        if not (seq.lower() in _SEQS and (seq.islower() or seq.isupper())):
+        if not (seq.lower() in _AXIS_SEQUENCES and (seq.islower() or seq.isupper())):
             raise _InputError(
-                f"unknown Euler sequence {seq!r}; valid: {' '.join(_SEQS)}, lowercase "
+                f"unknown Euler sequence {seq!r}; valid: {' '.join(_AXIS_SEQUENCES)}, lowercase "
                 "(extrinsic) or uppercase (intrinsic)"
             )
         return name, seq
@@ -136,9 +138,12 @@ def _parse_numbers(tokens: list[str], what: str):
     values = []
     for p in parts:
         try:
-            values.append(float(p))
+            value = float(p)
         except ValueError:
             raise _InputError(f"{what}: {p!r} is not a number") from None
+        if not math.isfinite(value):
+            raise _InputError(f"{what}: {p!r} is not a finite number")
+        values.append(value)
     return np.asarray(values, dtype=np.float64)
 
 
@@ -159,6 +164,8 @@ def _json_array(data, what: str):
         arr = np.asarray(data, dtype=np.float64)
     except (ValueError, TypeError):
         raise _InputError(f"{what}: JSON must be numbers or (nested) lists of numbers") from None
+    if not np.all(np.isfinite(arr)):
+        raise _InputError(f"{what}: JSON holds a non-finite number (NaN or infinity)")
     return arr
 
 
@@ -539,6 +546,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     prog = f"jaxrot {args.command}"
+    atol = getattr(args, "atol", None)
+    if atol is not None and not (math.isfinite(atol) and atol > 0):
+        print(f"{prog}: error: --atol must be a positive number, got {atol:g}", file=sys.stderr)
+        return 2
     try:
         return args.func(args)
     except (_InputError, ValueError, TypeError) as err:
@@ -555,4 +566,4 @@ def main(argv: list[str] | None = None) -> int:
             "(set JAXROT_DEBUG=1 for a traceback and please report it)",
             file=sys.stderr,
         )
-        return 1
+        return 3

@@ -6,7 +6,15 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ._elementary import axis_rotation_entries
-from ._numerics import default_atol, eps, float_input, safe_atan2, safe_sqrt, wrap_angle
+from ._numerics import (
+    default_atol,
+    eps,
+    float_input,
+    masked_atan2,
+    safe_atan2,
+    safe_sqrt,
+    wrap_angle,
+)
 from ._quaternion import _canonical, _hamilton, _normalize, matrix_to_quat
 
 _AXIS_SEQUENCES = (
@@ -204,9 +212,9 @@ def quat_to_euler(
     tol = _lock_tolerance(q.dtype)
     lock0 = mid <= tol
     lock_pi = mid >= jnp.pi - tol
-    # Double-where: atan2 at (0, 0) is defined but its gradient is not.
-    half_sum = jnp.arctan2(jnp.where(lock_pi, 0.0, b), jnp.where(lock_pi, 1.0, a))
-    half_diff = jnp.arctan2(jnp.where(lock0, 0.0, d), jnp.where(lock0, 1.0, c))
+    # At lock one of the pairs is (0, 0), where atan2 has no gradient; it is unused there.
+    half_sum = masked_atan2(b, a, lock_pi)
+    half_diff = masked_atan2(d, c, lock0)
     first = half_sum - half_diff
     third = half_sum + half_diff
     # At lock, keep the "third angle is 0" convention in the output order of the letters.

@@ -24,7 +24,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ._axis_angle import rotvec_to_matrix, rotvec_to_quat
 from ._linalg import polar_rotation, top_eigenvector
-from ._numerics import _fmt_shape, as_float, common_float, default_atol, taylor_threshold
+from ._numerics import _fmt_shape, as_float, common_float, default_atol, guarded, log1p_over_x
 from ._quaternion import (
     matrix_to_quat,
     quat_canonicalize,
@@ -107,10 +107,6 @@ def _weighted_moments(src, dst, w, center: bool):
 # --------------------------------------------------------------------------------------
 
 
-def _rank_atol(dtype) -> float:
-    return default_atol(dtype)
-
-
 def _degenerate_from_points(src, dst, w, center: bool, atol):
     wsum, wsafe, _, _, src_c, dst_c, h = _weighted_moments(src, dst, w, center)
     sv = jnp.linalg.svd(h, compute_uv=False)
@@ -167,7 +163,7 @@ def fit_is_degenerate(
     """
     src, dst, w = _points_input("fit_is_degenerate", src, dst, weights)
     if atol is None:
-        atol = _rank_atol(src.dtype)
+        atol = default_atol(src.dtype)
     return _degenerate_from_points(src, dst, w, center, atol)
 
 
@@ -360,15 +356,10 @@ def _g_squared(loss: str, x):
         return jnp.ones_like(x)
     if loss == "cauchy":
         # rho = c^2/2 log(1 + r^2/c^2)  =>  g^2 = log1p(x)/x, series at 0.
-        small = x < taylor_threshold(x.dtype)
-        xs = jnp.where(small, 1.0, x)
-        series = 1.0 - x / 2.0 + x * x / 3.0 - x * x * x / 4.0
-        return jnp.where(small, series, jnp.log1p(xs) / xs)
+        return log1p_over_x(x)
     # huber: rho = r^2/2 for r <= c, c (r - c/2) beyond  =>  g^2 = (2 sqrt(x) - 1)/x there.
     # C^1 at x = 1 (value 1, slope 0).
-    big = x > 1.0
-    xb = jnp.where(big, x, 1.0)
-    return jnp.where(big, (2.0 * jnp.sqrt(xb) - 1.0) / xb, 1.0)
+    return guarded(x > 1.0, lambda t: (2.0 * jnp.sqrt(t) - 1.0) / t, x, 1.0)
 
 
 def _irls_weight(loss: str, x):
@@ -376,7 +367,7 @@ def _irls_weight(loss: str, x):
     if loss == "cauchy":
         return 1.0 / (1.0 + x)
     if loss == "huber":
-        return jnp.where(x > 1.0, jax.lax.rsqrt(jnp.where(x > 1.0, x, 1.0)), 1.0)
+        return guarded(x > 1.0, jax.lax.rsqrt, x, 1.0)
     return jnp.ones_like(x)
 
 
@@ -473,10 +464,6 @@ def _x64_enabled() -> bool:
     return jnp.result_type(float) == jnp.float64
 
 
-def _default_tol(dtype) -> float:
-    return 1e-10 if jnp.dtype(dtype) == jnp.float64 else 1e-5
-
-
 def _fit_single(
     src, dst, w, init_q, loss_scale, *, loss, with_translation, with_scale, solver, max_steps
 ):
@@ -496,7 +483,7 @@ def _fit_single(
     if loss_scale is not None:
         loss_scale = jnp.where(finite, loss_scale, 1.0)
 
-    degenerate = _degenerate_from_points(src, dst, w, True, _rank_atol(dtype)) & finite
+    degenerate = _degenerate_from_points(src, dst, w, True, default_atol(dtype)) & finite
 
     # ---- base point (warm start). Everything here is a reparametrisation of the same
     # minimum, so it is excluded from differentiation: the implicit function theorem at a
@@ -754,7 +741,7 @@ def fit_rotation(
     w = jnp.broadcast_to(w, batch + (n,))
 
     if solver is None:
-        tol = _default_tol(dtype)
+        tol = default_atol(dtype)
         solver = optx.LevenbergMarquardt(
             rtol=tol if rtol is None else rtol, atol=tol if atol is None else atol
         )

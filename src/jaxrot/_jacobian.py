@@ -170,6 +170,10 @@ def gimbal_lock_margin(
     the space and the body frame. It is computed by SVD of [`jaxrot.euler_rate_matrix`][], not
     from the closed form, so it is a check on the conversion itself.
 
+    Like the closed forms, the margin has kinks: at lock, and where $\sin\theta_2 = 0$
+    (Tait–Bryan) or $\cos\theta_2 = 0$ (proper), where two singular values of E meet.
+    The derivative returned there is finite: one-sided at lock, and 0 at the crossing.
+
     **Arguments:**
 
     - `angles`: Euler angles in radians, shape `(..., 3)`.

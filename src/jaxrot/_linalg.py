@@ -6,7 +6,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ._numerics import check_broadcast, check_shape, default_atol, float_input, safe_reciprocal
+from ._numerics import (
+    _fmt_shape,
+    check_broadcast,
+    check_shape,
+    default_atol,
+    float_input,
+    safe_reciprocal,
+)
 
 
 def skew(x: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
@@ -85,8 +92,9 @@ def dyadic(
 
 def _check_square(fn: str, name: str, M):
     if M.ndim < 2 or M.shape[-1] != M.shape[-2]:
-        shape = "(" + ", ".join(str(s) for s in M.shape) + ")"
-        raise ValueError(f"{fn}: argument `{name}` must have shape (..., n, n), got {shape}")
+        raise ValueError(
+            f"{fn}: argument `{name}` must have shape (..., n, n), got {_fmt_shape(M.shape)}"
+        )
 
 
 def is_orthogonal(

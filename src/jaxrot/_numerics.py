@@ -128,6 +128,25 @@ def safe_atan2(y, x):
     return jnp.where(zero, 0.0, jnp.arctan2(jnp.where(zero, 0.0, y), jnp.where(zero, 1.0, x)))
 
 
+def guarded(cond, f, x, otherwise, *, safe=1.0):
+    """`where(cond, f(x), otherwise)`, with `f` only ever seeing `x` where `cond` holds
+    (elsewhere it sees `safe`), so that its gradient cannot turn into NaN there."""
+    return jnp.where(cond, f(jnp.where(cond, x, safe)), otherwise)
+
+
+def masked_atan2(y, x, mask):
+    """atan2(y, x), but 0 with zero gradient where `mask` (e.g. where (x, y) is known to be
+    at or next to (0, 0), and the value is not used)."""
+    return jnp.arctan2(jnp.where(mask, 0.0, y), jnp.where(mask, 1.0, x))
+
+
+def log1p_over_x(x):
+    """log(1 + x)/x for x >= 0, smooth at 0 (the Cauchy loss's weight)."""
+    return series_or_exact(
+        x, lambda t: 1.0 - t / 2.0 + t * t / 3.0 - t * t * t / 4.0, lambda t: jnp.log1p(t) / t
+    )
+
+
 def series_or_exact(theta2, series, exact):
     """Evaluate `exact(theta2)` or, for small `theta2`, `series(theta2)`.
 

@@ -47,9 +47,17 @@ def _conj(q):
     return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
 
 
+def _inv_sq_norm(w, x, y, z):
+    """2 / |q|², NaN where |q|² is 0 or overflows (|q| > 1e154 in float64, 1e19 in
+    float32): there 2/inf = 0 would silently give the identity."""
+    n2 = w * w + x * x + y * y + z * z
+    return jnp.where(jnp.isinf(n2) | (n2 == 0), jnp.nan, 2.0 / n2)
+
+
 def _normalize(q):
-    # Zero has no direction: 0/0 gives NaN on purpose.
-    return q / jnp.sqrt(jnp.sum(q * q, axis=-1, keepdims=True))
+    # Zero has no direction: NaN on purpose; so does a norm that under- or overflows.
+    n2 = jnp.sum(q * q, axis=-1, keepdims=True)
+    return jnp.where(jnp.isinf(n2) | (n2 == 0), jnp.nan, q / jnp.sqrt(n2))
 
 
 def _canonical(q):
@@ -231,12 +239,6 @@ def quat_right_matrix(r: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4
     )
 
 
-def _cross(a, b):
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
-
-
 def quat_rotate(
     q: Float[ArrayLike, "*batch 4"], v: Float[ArrayLike, "*batch 3"]
 ) -> Float[Array, "*batch 3"]:
@@ -266,7 +268,7 @@ def quat_rotate(
     # reduction kernel, and fuses explicit arithmetic into one loop.
     w, x, y, z = _parts(q)
     v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
-    s = 2.0 / (w * w + x * x + y * y + z * z)
+    s = _inv_sq_norm(w, x, y, z)
     c0, c1, c2 = y * v2 - z * v1, z * v0 - x * v2, x * v1 - y * v0  # u x v
     d0 = w * c0 + (y * c2 - z * c1)  # w (u x v) + u x (u x v)
     d1 = w * c1 + (z * c0 - x * c2)
@@ -286,7 +288,8 @@ def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"
 
     Active: `quat_to_matrix(q) @ v` is the vector part of $q (0, v) q^{-1}$. Because of
     the $1/|q|^2$, `q` and `s * q` give the same matrix for any $s \ne 0$ (so `q` and `-q`
-    do: the double cover); the zero quaternion gives NaN.
+    do: the double cover); the zero quaternion gives NaN, and so does a `q` whose $|q|^2$
+    overflows the dtype.
 
     **Arguments:**
 
@@ -298,7 +301,7 @@ def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"
     """
     q = _quat("quat_to_matrix", "q", q)
     w, x, y, z = _parts(q)
-    s = 2.0 / (w * w + x * x + y * y + z * z)
+    s = _inv_sq_norm(w, x, y, z)
     xx, yy, zz = s * x * x, s * y * y, s * z * z
     xy, xz, yz = s * x * y, s * x * z, s * y * z
     wx, wy, wz = s * w * x, s * w * y, s * w * z
@@ -325,7 +328,8 @@ def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"
     (a select, no boolean indexing), never takes the square root of a negative number, and
     is accurate on every branch, including half-turns. A matrix that is not exactly
     orthogonal gives a nearby rotation; use [`jaxrot.project_to_rotation`][] first if it is
-    far from one.
+    far from one. A matrix with $\det R \le 0$ (a reflection, a singular matrix such as 0)
+    is no rotation at all and gives NaN.
 
     **Arguments:**
 
@@ -346,6 +350,13 @@ def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"
     c3 = jnp.stack([r10 - r01, r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22], -1)
     k = jnp.argmax(jnp.stack([tr, r00, r11, r22], -1), axis=-1)[..., None]
     v = jnp.where(k == 0, c0, jnp.where(k == 1, c1, jnp.where(k == 2, c2, c3)))
+    # A reflection or a singular matrix is no rotation: NaN, not a plausible quaternion.
+    det = (
+        r00 * (r11 * r22 - r12 * r21)
+        - r01 * (r10 * r22 - r12 * r20)
+        + r02 * (r10 * r21 - r11 * r20)
+    )
+    v = jnp.where((det > 0)[..., None], v, jnp.nan)
     return _canonical(_normalize(v))
 
 
@@ -572,6 +583,7 @@ def quat_mean(
 
     - `q`: quaternions `(w, x, y, z)`, shape `(..., N, 4)`.
     - `weights`: non-negative weights, shape `(..., N)`; defaults to equal weights.
+      Negative weights, or weights that are all zero, give NaN.
 
     **Returns:**
 
@@ -593,4 +605,7 @@ def quat_mean(
         check_broadcast("quat_mean", ("q", "weights"), q.shape[:-2], weights.shape[:-1])
         q, weights = common_float(q, weights)
     M = jnp.einsum("...n,...ni,...nj->...ij", weights, q, q)
-    return _canonical(top_eigenvector(M))
+    mean = _canonical(top_eigenvector(M))
+    # Negative or all-zero weights define no mean: NaN rather than an arbitrary rotation.
+    ok = jnp.all(weights >= 0, axis=-1) & (jnp.sum(weights, axis=-1) > 0)
+    return jnp.where(ok[..., None], mean, jnp.nan)
