@@ -189,8 +189,14 @@ def quat_to_euler(
 
     Angles in the order of the letters of `seq`, shape `(..., 3)`.
     """
-    (i, j, k), intrinsic = parse_seq("quat_to_euler", seq)
+    axes, intrinsic = parse_seq("quat_to_euler", seq)
     q = _normalize(float_input("quat_to_euler", "q", q, (4,)))
+    return _euler_from_unit_quat(q, axes, intrinsic, degrees)
+
+
+def _euler_from_unit_quat(q, axes, intrinsic: bool, degrees: bool):
+    """Bernardes & Viollet 2022 on a unit quaternion (no checks)."""
+    i, j, k = axes
     if intrinsic:
         # An intrinsic sequence is the reversed extrinsic one.
         i, k = k, i
@@ -257,9 +263,10 @@ def matrix_to_euler(
 
     Angles in the order of the letters of `seq`, shape `(..., 3)`.
     """
-    parse_seq("matrix_to_euler", seq)
+    axes, intrinsic = parse_seq("matrix_to_euler", seq)
     R = float_input("matrix_to_euler", "R", R, (3, 3))
-    return quat_to_euler(matrix_to_quat(R), seq, degrees=degrees)
+    # matrix_to_quat is already unit (or NaN): no second normalisation.
+    return _euler_from_unit_quat(matrix_to_quat(R), axes, intrinsic, degrees)
 
 
 def euler_variants(
