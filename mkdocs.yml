@@ -78,4 +78,5 @@ nav:
   - Command line: cli.md
   - Interop: interop.md
   - Benchmarks: benchmarks.md
+  - Scaling across devices: scaling.md
   - API reference: api.md
