@@ -5,6 +5,8 @@ for float32 explicitly. The helpers here are generic: conventions, batch shapes,
 tolerances, random inputs and the SciPy reference (scalar-first conversions).
 """
 
+import functools
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -278,3 +280,20 @@ def lock_distance(angles, seq):
     """Distance of the middle angle from gimbal lock."""
     mid = np64(angles)[..., 1]
     return np.abs(np.sin(mid)) if is_proper(seq) else np.abs(np.cos(mid))
+
+
+def _fast_compile_options():
+    """XLA options that make CPU compilation several times faster: each test program
+    runs once, on small inputs, so backend optimisation and fusion only cost time.
+    Falls back to the defaults where this XLA does not know the options."""
+    opts = {"xla_backend_optimization_level": 0, "xla_cpu_use_fusion_emitters": False}
+    try:
+        jax.jit(lambda x: x + 1, compiler_options=opts)(1.0)
+    except Exception:
+        return {}
+    return opts
+
+
+# Tests compile many small programs that each run once: see `_fast_compile_options`.
+FAST_COMPILE = _fast_compile_options()
+fast_jit = functools.partial(jax.jit, compiler_options=FAST_COMPILE)

@@ -21,7 +21,9 @@ import numpy as np
 import pytest
 from conftest import (
     EULER_SEQS,
+    FAST_COMPILE,
     assert_close,
+    fast_jit,
     gimbal_euler,
     is_proper,
     random_euler,
@@ -426,21 +428,6 @@ def _random(name):
     return np.asarray(CASES[name][2](), np.float64)
 
 
-def _fast_compile_options():
-    """XLA options that make CPU compilation several times faster: each test program
-    runs once, on small inputs, so backend optimisation and fusion only cost time.
-    Falls back to the defaults where this XLA does not know the options."""
-    opts = {"xla_backend_optimization_level": 0, "xla_cpu_use_fusion_emitters": False}
-    try:
-        jax.jit(lambda x: x + 1, compiler_options=opts)(1.0)
-    except Exception:
-        return {}
-    return opts
-
-
-FAST_COMPILE = _fast_compile_options()
-
-
 def _inputs(name, dtype):
     special = _special(name)
     if dtype != np.float64:
@@ -537,8 +524,6 @@ def test_euler_gradients(kind, seq, dtype):
 # --------------------------------------------------------------------------------------
 # The values documented at non-differentiable points (docs/gradients.md)
 # --------------------------------------------------------------------------------------
-
-fast_jit = functools.partial(jax.jit, compiler_options=FAST_COMPILE)
 
 
 def test_documented_values_at_kinks():

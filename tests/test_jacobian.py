@@ -5,8 +5,6 @@ Every check is batched over a whole grid in one jitted call per dtype, to keep t
 number of compilations small.
 """
 
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,6 +13,7 @@ from conftest import (
     EULER_SEQS,
     INVALID_SEQS,
     assert_close,
+    fast_jit,
     gimbal_euler,
     is_proper,
     random_euler,
@@ -40,21 +39,6 @@ from jaxrot._jacobian import (
     so3_right_jacobian,
     so3_right_jacobian_inv,
 )
-
-
-def _fast_compile_options():
-    """XLA options that make CPU compilation several times faster: each test program
-    runs once, on small inputs, so backend optimisation and fusion only cost time.
-    Falls back to the defaults where this XLA does not know the options."""
-    opts = {"xla_backend_optimization_level": 0, "xla_cpu_use_fusion_emitters": False}
-    try:
-        jax.jit(lambda x: x + 1, compiler_options=opts)(1.0)
-    except Exception:
-        return {}
-    return opts
-
-
-fast_jit = functools.partial(jax.jit, compiler_options=_fast_compile_options())
 
 PUBLIC = (
     "euler_jacobian",
