@@ -147,14 +147,16 @@ def log1p_over_x(x):
     )
 
 
-def series_or_exact(theta2, series, exact):
+def series_or_exact(theta2, series, exact, *, threshold=None):
     """Evaluate `exact(theta2)` or, for small `theta2`, `series(theta2)`.
 
     `theta2` is a squared angle, so both branches are smooth functions of the input
     vector and second derivatives at 0 stay finite. `exact` only ever sees
     `theta2 >= threshold`.
     """
-    small = theta2 < taylor_threshold(theta2.dtype)
+    if threshold is None:
+        threshold = taylor_threshold(theta2.dtype)
+    small = theta2 < threshold
     safe = jnp.where(small, jnp.ones_like(theta2), theta2)
     return jnp.where(small, series(theta2), exact(safe))
 
@@ -223,9 +225,7 @@ def theta_minus_sin_over_cube(theta2):
         return (t - jnp.sin(t)) / (t2 * t)
 
     # The exact form cancels badly much further out than the others.
-    small = theta2 < jnp.finfo(theta2.dtype).eps ** 0.25
-    safe = jnp.where(small, jnp.ones_like(theta2), theta2)
-    return jnp.where(small, series(theta2), exact(safe))
+    return series_or_exact(theta2, series, exact, threshold=jnp.finfo(theta2.dtype).eps ** 0.25)
 
 
 def atan_ratio(s2, w):
