@@ -15,10 +15,28 @@ from ._numerics import (
     safe_norm,
     sinc_half,
 )
-from ._quaternion import _canonical, _exp_unit, _log_unit, _normalize, matrix_to_quat
+from ._quaternion import (
+    _canonical,
+    _exp_unit,
+    _log_unit,
+    _normalize,
+    matrix_from_quat_parts,
+    matrix_to_quat,
+)
 
 # The axis reported for the identity rotation, where every axis is equally right.
 _IDENTITY_AXIS = (1.0, 0.0, 0.0)
+
+
+def _unit_axis_and_angle(fn: str, axis, angle, degrees: bool):
+    """Checked, promoted inputs: the axis normalised (zero gives NaN), the angle in radians."""
+    axis = float_input(fn, "axis", axis, (3,))
+    angle = float_input(fn, "angle", angle)
+    check_broadcast(fn, ("axis", "angle"), axis.shape[:-1], angle.shape)
+    axis, angle = common_float(axis, angle)
+    if degrees:
+        angle = jnp.deg2rad(angle)
+    return axis / jnp.sqrt(jnp.sum(axis * axis, -1, keepdims=True)), angle
 
 
 def _rodrigues(c, s, one_minus_c, r):
@@ -60,13 +78,7 @@ def axis_angle_to_matrix(
 
     Rotation matrices, shape `(..., 3, 3)`.
     """
-    axis = float_input("axis_angle_to_matrix", "axis", axis, (3,))
-    angle = float_input("axis_angle_to_matrix", "angle", angle)
-    check_broadcast("axis_angle_to_matrix", ("axis", "angle"), axis.shape[:-1], angle.shape)
-    axis, angle = common_float(axis, angle)
-    if degrees:
-        angle = jnp.deg2rad(angle)
-    r = axis / jnp.sqrt(jnp.sum(axis * axis, -1, keepdims=True))
+    r, angle = _unit_axis_and_angle("axis_angle_to_matrix", axis, angle, degrees)
     r, angle = jnp.broadcast_arrays(r, angle[..., None])
     angle = angle[..., 0]
     half = jnp.sin(0.5 * angle)
@@ -97,13 +109,7 @@ def axis_angle_to_quat(
 
     Canonical unit quaternions, shape `(..., 4)`.
     """
-    axis = float_input("axis_angle_to_quat", "axis", axis, (3,))
-    angle = float_input("axis_angle_to_quat", "angle", angle)
-    check_broadcast("axis_angle_to_quat", ("axis", "angle"), axis.shape[:-1], angle.shape)
-    axis, angle = common_float(axis, angle)
-    if degrees:
-        angle = jnp.deg2rad(angle)
-    r = axis / jnp.sqrt(jnp.sum(axis * axis, -1, keepdims=True))
+    r, angle = _unit_axis_and_angle("axis_angle_to_quat", axis, angle, degrees)
     half = 0.5 * angle[..., None]
     r, half = jnp.broadcast_arrays(r, half)
     # A zero (or NaN) axis has no direction: the whole quaternion is NaN, not just its vector.
@@ -193,20 +199,8 @@ def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 
     # Through the unit quaternion (cos(θ/2), sin(θ/2)/θ v): the same matrix, with sin and
     # cos of one half angle (XLA:CPU's sin and cos are slow, and cos_half and sinc_half
     # share the argument) instead of sin θ and sin(θ/2). R = I + 2 w S_u + 2 S_u².
-    w = cos_half(t2)
     k = sinc_half(t2)
-    u0, u1, u2 = k * x, k * y, k * z
-    xx, yy, zz = 2.0 * u0 * u0, 2.0 * u1 * u1, 2.0 * u2 * u2
-    xy, xz, yz = 2.0 * u0 * u1, 2.0 * u0 * u2, 2.0 * u1 * u2
-    wx, wy, wz = 2.0 * w * u0, 2.0 * w * u1, 2.0 * w * u2
-    return jnp.stack(
-        [
-            jnp.stack([1.0 - (yy + zz), xy - wz, xz + wy], -1),
-            jnp.stack([xy + wz, 1.0 - (xx + zz), yz - wx], -1),
-            jnp.stack([xz - wy, yz + wx, 1.0 - (xx + yy)], -1),
-        ],
-        -2,
-    )
+    return matrix_from_quat_parts(cos_half(t2), k * x, k * y, k * z, 2.0)
 
 
 def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:

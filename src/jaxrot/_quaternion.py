@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
-from ._linalg import top_eigenvector
+from ._linalg import top_eigenvector, vee
 from ._numerics import (
     atan_ratio,
     check_broadcast,
@@ -276,6 +276,21 @@ def quat_rotate(
     return jnp.stack([v0 + s * d0, v1 + s * d1, v2 + s * d2], -1)
 
 
+def matrix_from_quat_parts(w, x, y, z, s):
+    """The notes' matrix form with s = 2/|q|² given (s = 2 for a unit quaternion)."""
+    xx, yy, zz = s * x * x, s * y * y, s * z * z
+    xy, xz, yz = s * x * y, s * x * z, s * y * z
+    wx, wy, wz = s * w * x, s * w * y, s * w * z
+    return jnp.stack(
+        [
+            jnp.stack([1.0 - (yy + zz), xy - wz, xz + wy], -1),
+            jnp.stack([xy + wz, 1.0 - (xx + zz), yz - wx], -1),
+            jnp.stack([xz - wy, yz + wx, 1.0 - (xx + yy)], -1),
+        ],
+        -2,
+    )
+
+
 def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"]:
     r"""The rotation matrix of quaternions `(w, x, y, z)` (the notes' matrix form).
 
@@ -301,18 +316,7 @@ def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"
     """
     q = _quat("quat_to_matrix", "q", q)
     w, x, y, z = _parts(q)
-    s = _inv_sq_norm(w, x, y, z)
-    xx, yy, zz = s * x * x, s * y * y, s * z * z
-    xy, xz, yz = s * x * y, s * x * z, s * y * z
-    wx, wy, wz = s * w * x, s * w * y, s * w * z
-    return jnp.stack(
-        [
-            jnp.stack([1.0 - (yy + zz), xy - wz, xz + wy], -1),
-            jnp.stack([xy + wz, 1.0 - (xx + zz), yz - wx], -1),
-            jnp.stack([xz - wy, yz + wx, 1.0 - (xx + yy)], -1),
-        ],
-        -2,
-    )
+    return matrix_from_quat_parts(w, x, y, z, _inv_sq_norm(w, x, y, z))
 
 
 def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"]:
@@ -561,10 +565,7 @@ def matrix_distance(
     check_broadcast("matrix_distance", ("R1", "R2"), R1.shape[:-2], R2.shape[:-2])
     R1, R2 = common_float(R1, R2)
     R = jnp.swapaxes(R1, -1, -2) @ R2
-    s = 0.5 * jnp.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-        -1,
-    )
+    s = vee(R)
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
     return safe_atan2(safe_norm(s), c)
 
