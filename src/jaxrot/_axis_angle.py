@@ -8,12 +8,12 @@ from jaxtyping import Array, ArrayLike, Float
 from ._numerics import (
     check_broadcast,
     common_float,
-    cos_half,
     float_input,
     guarded,
+    half_angle_terms,
     safe_atan2,
     safe_norm,
-    sinc_half,
+    sincos,
 )
 from ._quaternion import (
     _canonical,
@@ -81,8 +81,10 @@ def axis_angle_to_matrix(
     r, angle = _unit_axis_and_angle("axis_angle_to_matrix", axis, angle, degrees)
     r, angle = jnp.broadcast_arrays(r, angle[..., None])
     angle = angle[..., 0]
-    half = jnp.sin(0.5 * angle)
-    return _rodrigues(jnp.cos(angle), jnp.sin(angle), 2.0 * half * half, r)
+    # One sincos of the half angle: sin a = 2 s c, cos a = 1 - 2 s², 1 - cos a = 2 s².
+    s, c = sincos(0.5 * angle)
+    vers = 2.0 * s * s
+    return _rodrigues(1.0 - vers, 2.0 * s * c, vers, r)
 
 
 def axis_angle_to_quat(
@@ -113,8 +115,9 @@ def axis_angle_to_quat(
     half = 0.5 * angle[..., None]
     r, half = jnp.broadcast_arrays(r, half)
     # A zero (or NaN) axis has no direction: the whole quaternion is NaN, not just its vector.
-    w = jnp.where(jnp.isnan(r[..., :1]), jnp.nan, jnp.cos(half[..., :1]))
-    return _canonical(jnp.concatenate([w, jnp.sin(half) * r], -1))
+    s, c = sincos(half)
+    w = jnp.where(jnp.isnan(r[..., :1]), jnp.nan, c[..., :1])
+    return _canonical(jnp.concatenate([w, s * r], -1))
 
 
 def quat_to_axis_angle(
@@ -196,11 +199,10 @@ def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     # Written out: XLA:CPU runs jnp.sum over a length-3 axis as a separate, slower kernel.
     t2 = x * x + y * y + z * z
-    # Through the unit quaternion (cos(θ/2), sin(θ/2)/θ v): the same matrix, with sin and
-    # cos of one half angle (XLA:CPU's sin and cos are slow, and cos_half and sinc_half
-    # share the argument) instead of sin θ and sin(θ/2). R = I + 2 w S_u + 2 S_u².
-    k = sinc_half(t2)
-    return matrix_from_quat_parts(cos_half(t2), k * x, k * y, k * z, 2.0)
+    # Through the unit quaternion (cos(θ/2), sin(θ/2)/θ v): the same matrix from one sincos
+    # of the half angle, instead of sin θ and sin(θ/2). R = I + 2 w S_u + 2 S_u².
+    w, k = half_angle_terms(t2)
+    return matrix_from_quat_parts(w, k * x, k * y, k * z, 2.0)
 
 
 def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:

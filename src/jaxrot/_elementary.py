@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import float_input
+from ._numerics import float_input, sincos
 
 
 def axis_rotation(axis: int, c, s):
@@ -35,7 +35,8 @@ def _elementary(fn: str, axis: int, angle, degrees: bool):
     angle = float_input(fn, "angle", angle)
     if degrees:
         angle = jnp.deg2rad(angle)
-    return axis_rotation(axis, jnp.cos(angle), jnp.sin(angle))
+    s, c = sincos(angle)
+    return axis_rotation(axis, c, s)
 
 
 def rx(angle: Float[ArrayLike, "*batch"], *, degrees: bool = False) -> Float[Array, "*batch 3 3"]:

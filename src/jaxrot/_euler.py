@@ -7,12 +7,15 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ._elementary import axis_rotation_entries
 from ._numerics import (
+    cos,
     default_atol,
     eps,
     float_input,
     masked_atan2,
     safe_atan2,
     safe_sqrt,
+    sin,
+    sincos,
     wrap_angle,
 )
 from ._quaternion import _canonical, _hamilton, _normalize, matrix_to_quat
@@ -101,7 +104,7 @@ def euler_to_matrix(
     """
     axes, intrinsic = parse_seq("euler_to_matrix", seq)
     angles = _angles("euler_to_matrix", angles, degrees)
-    c, s = jnp.cos(angles), jnp.sin(angles)
+    s, c = sincos(angles)
     # The product of the three elementary rotations, entry by entry with the zeros and ones
     # dropped at trace time (12 multiplications, no batched 3x3 matmuls).
     Rs = [axis_rotation_entries(ax, c[..., n], s[..., n]) for n, ax in enumerate(axes)]
@@ -116,7 +119,7 @@ def euler_to_matrix(
 
 
 def _axis_quat(axis: int, half):
-    c, s = jnp.cos(half), jnp.sin(half)
+    s, c = sincos(half)
     z = jnp.zeros_like(c)
     parts = [c, z, z, z]
     parts[axis + 1] = s
@@ -372,5 +375,5 @@ def euler_is_gimbal_locked(
     angles = _angles("euler_is_gimbal_locked", angles, degrees)
     atol = default_atol(angles.dtype) if atol is None else atol
     mid = angles[..., 1]
-    dist = jnp.abs(jnp.sin(mid)) if axes[0] == axes[2] else jnp.abs(jnp.cos(mid))
+    dist = jnp.abs(sin(mid)) if axes[0] == axes[2] else jnp.abs(cos(mid))
     return dist <= atol

@@ -11,8 +11,12 @@ where it is not selected: `jnp.where(c, f(jnp.where(c, x, safe)), g(x))`.
 
 from __future__ import annotations
 
+from fractions import Fraction
+
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 # --------------------------------------------------------------------------------------
 # Input handling
@@ -104,6 +108,208 @@ def taylor_threshold(dtype) -> float:
 
 
 # --------------------------------------------------------------------------------------
+# Vectorised sin, cos and atan2
+# --------------------------------------------------------------------------------------
+# XLA:CPU evaluates `sin`, `cos` and `atan2` with a scalar call per element (4-13 ns,
+# against 0.4 ns for a multiply; see benchmarks/RESULTS.md), which made them the cost of
+# every conversion that uses them. Written as polynomials of adds, multiplies and
+# selects they vectorise and fuse with their neighbours. Coefficients: least-squares fits
+# on Chebyshev nodes by tools/fit_polynomials.py (approximation error under 0.35 half-ulp);
+# measured error against NumPy is in tests/test_numerics.py (at most 2 ulp).
+
+_PI_DIGITS = "3.14159265358979323846264338327950288419716939937510582097494459230781640628620899"
+
+_POLY = {
+    # sin r = r + r^3 S(r^2), cos r = 1 - r^2/2 + r^4 C(r^2) on |r| <= pi/4,
+    # atan t = t + t^3 A(t^2) on |t| <= tan(pi/8).
+    np.dtype(np.float32): {
+        "sin": (-0.1666665467846207, 0.008332165757588515, -0.00019515952804974128),
+        "cos": (0.041666646236693014, -0.0013887341486531633, 2.4435851735571577e-05),
+        "atan": (
+            -0.3333331457963144,
+            0.19998442085465307,
+            -0.14243064163698085,
+            0.10590773287375513,
+            -0.060713041107171635,
+        ),
+    },
+    np.dtype(np.float64): {
+        "sin": (
+            -0.1666666666666663,
+            0.008333333333322219,
+            -0.00019841269829682216,
+            2.7557313655329285e-06,
+            -2.5050753161004457e-08,
+            1.5896542207786722e-10,
+        ),
+        "cos": (
+            0.041666666666666595,
+            -0.001388888888887362,
+            2.4801587289206567e-05,
+            -2.7557314281167143e-07,
+            2.0875714493184434e-09,
+            -1.135923037716418e-11,
+        ),
+        "atan": (
+            -0.3333333333333001,
+            0.19999999999062132,
+            -0.14285714193373011,
+            0.11111106585838057,
+            -0.0909078100448785,
+            0.07690050350453657,
+            -0.06640978676645641,
+            0.05691851840917154,
+            -0.04357253738852811,
+            0.02123880364848641,
+        ),
+    },
+}
+
+
+def _split(value: Fraction, bits: int, pieces: int, dtype) -> tuple[float, ...]:
+    """Cody & Waite (1980) range-reduction constants: `pieces` numbers of `bits`
+    significant bits each, then one full-precision number, summing to `value`."""
+    out = []
+    rest = value
+    for _ in range(pieces):
+        if rest == 0:
+            break
+        exponent = rest.numerator.bit_length() - rest.denominator.bit_length()
+        scale = Fraction(2) ** (bits - 1 - exponent)
+        head = Fraction(round(rest * scale)) / scale
+        out.append(float(head))
+        rest -= head
+    out.append(float(dtype.type(float(rest))))
+    return tuple(out)
+
+
+# k * c exact for |k| < 2^K and c of (mantissa - K) bits: K = 16 for float32, 26 for
+# float64. Beyond |x| = 2^(K-1) pi/2 the library's scalar routine takes over (see sincos).
+_REDUCTION_BITS = {np.dtype(np.float32): (16, 8, 4), np.dtype(np.float64): (26, 27, 3)}
+_HALF_PI = Fraction(_PI_DIGITS.replace(".", "")) / (2 * 10 ** (len(_PI_DIGITS) - 2))
+_HALF_PI_PIECES = {
+    dt: _split(_HALF_PI, bits, pieces, dt) for dt, (_, bits, pieces) in _REDUCTION_BITS.items()
+}
+
+
+def _horner(coefficients, u):
+    acc = jnp.asarray(coefficients[-1], u.dtype)
+    for c in reversed(coefficients[:-1]):
+        acc = acc * u + c
+    return acc
+
+
+def _poly_sincos(x):
+    dt = x.dtype
+    k = jnp.round(x * (2.0 / np.pi))
+    r = x
+    for c in _HALF_PI_PIECES[dt]:
+        r = r - k * c
+    r2 = r * r
+    s = r + r * r2 * _horner(_POLY[dt]["sin"], r2)
+    c = 1.0 - 0.5 * r2 + r2 * r2 * _horner(_POLY[dt]["cos"], r2)
+    # The quadrant k mod 4 decides which of +-s, +-c is sin x and which is cos x.
+    q = k.astype(jnp.int32) & 3
+    odd = (q & 1) == 1
+    sin_x = jnp.where(odd, c, s)
+    cos_x = jnp.where(odd, s, c)
+    sin_x = jnp.where(q >= 2, -sin_x, sin_x)
+    cos_x = jnp.where((q == 1) | (q == 2), -cos_x, cos_x)
+    return sin_x, cos_x
+
+
+def _libm_sincos(x):
+    return jnp.sin(x), jnp.cos(x)
+
+
+@jax.custom_jvp
+def _sincos(x):
+    """`(sin x, cos x)`, vectorised; values within 2 ulp of NumPy's.
+
+    Where |x| is small enough for an exact Cody-Waite reduction (|x| < 2^15 pi/2 in
+    float32, 2^25 pi/2 in float64) the result is a polynomial. One larger element sends
+    the whole array to `jnp.sin`/`jnp.cos` (a `lax.cond` on the array, so under `vmap`
+    both run). Other dtypes always use `jnp.sin`/`jnp.cos`.
+    """
+    dt = x.dtype
+    if dt not in _POLY:
+        return _libm_sincos(x)
+    bound = 2.0 ** (_REDUCTION_BITS[dt][0] - 1) * (np.pi / 2)
+    # NaN compares False, so it stays on the fast path and comes out NaN.
+    fits = ~jnp.any(jnp.abs(x) > bound)
+    return lax.cond(fits, _poly_sincos, _libm_sincos, x)
+
+
+@_sincos.defjvp
+def _sincos_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    s, c = sincos(x)
+    return (s, c), (c * dx, -s * dx)
+
+
+# jit: an eager caller gets one compiled kernel (not forty dispatched primitives), and the
+# cond's branches are traced once; inside another jit this is inlined.
+sincos = jax.jit(_sincos)
+
+
+def sin(x):
+    return sincos(x)[0]
+
+
+def cos(x):
+    return sincos(x)[1]
+
+
+def _poly_atan2(y, x):
+    dt = x.dtype
+    ax, ay = jnp.abs(x), jnp.abs(y)
+    swap = ay > ax
+    num = jnp.where(swap, ax, ay)
+    den = jnp.where(swap, ay, ax)
+    # 0/0 (both zero) and inf/inf (both infinite) are the two ratios IEEE leaves open.
+    # den == 0 means num is 0 or NaN; `num * 0` keeps the NaN.
+    t = jnp.where(den == 0, num * 0.0, num / jnp.where(den == 0, 1.0, den))
+    t = jnp.where(jnp.isinf(ax) & jnp.isinf(ay), 1.0, t)
+    # atan t = pi/4 + atan((t - 1)/(t + 1)) brings t in [0, 1] to |u| <= tan(pi/8).
+    big = t > 0.41421356237309503
+    u = jnp.where(big, (t - 1.0) / (t + 1.0), t)
+    u2 = u * u
+    a = u + u * u2 * _horner(_POLY[dt]["atan"], u2)
+    a = jnp.where(big, a + np.pi / 4, a)
+    # Quadrant: atan2 = offset ± a with offset 0, pi/2 or pi; the offset is a rounded head
+    # plus a tail added last, so that the sum keeps its last bit.
+    neg = jnp.signbit(x)
+    half_pi = float(dt.type(np.pi / 2))
+    tail = float(_HALF_PI - Fraction(half_pi))
+    head = jnp.where(swap, half_pi, jnp.where(neg, 2 * half_pi, 0.0))
+    tail = jnp.where(swap, tail, jnp.where(neg, 2 * tail, 0.0))
+    a = (head + jnp.where(swap ^ neg, -a, a)) + tail
+    return jnp.where(jnp.signbit(y), -a, a)
+
+
+@jax.custom_jvp
+def _atan2(y, x):
+    """`jnp.arctan2(y, x)`, vectorised, with the same signed-zero and infinity cases;
+    values within 2 ulp of NumPy's. Dtypes other than float32/float64 use `jnp.arctan2`."""
+    y, x = jnp.broadcast_arrays(*common_float(y, x))
+    if x.dtype not in _POLY:
+        return jnp.arctan2(y, x)
+    return _poly_atan2(y, x)
+
+
+@_atan2.defjvp
+def _atan2_jvp(primals, tangents):
+    (y, x), (dy, dx) = primals, tangents
+    y, x = jnp.broadcast_arrays(*common_float(y, x))
+    out = atan2(y, x)
+    # d atan2 = (x dy - y dx) / (x^2 + y^2), as for jnp.arctan2 (NaN at the origin).
+    return out, (x * dy - y * dx) / (x * x + y * y)
+
+
+atan2 = jax.jit(_atan2)
+
+
+# --------------------------------------------------------------------------------------
 # Safe elementary functions (the double-`where` trick, in one place)
 # --------------------------------------------------------------------------------------
 
@@ -125,7 +331,7 @@ def safe_sqrt(x):
 def safe_atan2(y, x):
     """atan2 whose gradient at (0, 0) is 0 instead of NaN; atan2(0, 0) = 0."""
     zero = (x == 0) & (y == 0)
-    return jnp.where(zero, 0.0, jnp.arctan2(jnp.where(zero, 0.0, y), jnp.where(zero, 1.0, x)))
+    return jnp.where(zero, 0.0, atan2(jnp.where(zero, 0.0, y), jnp.where(zero, 1.0, x)))
 
 
 def guarded(cond, f, x, otherwise, *, safe=1.0):
@@ -137,7 +343,7 @@ def guarded(cond, f, x, otherwise, *, safe=1.0):
 def masked_atan2(y, x, mask):
     """atan2(y, x), but 0 with zero gradient where `mask` (e.g. where (x, y) is known to be
     at or next to (0, 0), and the value is not used)."""
-    return jnp.arctan2(jnp.where(mask, 0.0, y), jnp.where(mask, 1.0, x))
+    return atan2(jnp.where(mask, 0.0, y), jnp.where(mask, 1.0, x))
 
 
 def log1p_over_x(x):
@@ -161,29 +367,17 @@ def series_or_exact(theta2, series, exact, *, threshold=None):
     return jnp.where(small, series(theta2), exact(safe))
 
 
-def sinc_half(theta2):
-    """sin(theta/2)/theta as a function of theta^2 (used by exp on S^3)."""
-
-    def series(t2):
-        return 0.5 - t2 / 48.0 + t2 * t2 / 3840.0
-
-    def exact(t2):
-        t = jnp.sqrt(t2)
-        return jnp.sin(0.5 * t) / t
-
-    return series_or_exact(theta2, series, exact)
-
-
-def cos_half(theta2):
-    """cos(theta/2) as a function of theta^2, smooth at 0."""
-
-    def series(t2):
-        return 1.0 - t2 / 8.0 + t2 * t2 / 384.0
-
-    def exact(t2):
-        return jnp.cos(0.5 * jnp.sqrt(t2))
-
-    return series_or_exact(theta2, series, exact)
+def half_angle_terms(theta2):
+    """`(cos(theta/2), sin(theta/2)/theta)` as functions of theta^2, smooth at 0: the
+    scalar part and the vector factor of exp on S^3, from one `sincos`."""
+    threshold = taylor_threshold(theta2.dtype)
+    small = theta2 < threshold
+    t = jnp.sqrt(jnp.where(small, jnp.ones_like(theta2), theta2))
+    s, c = sincos(0.5 * t)
+    t4 = theta2 * theta2
+    cos_h = jnp.where(small, 1.0 - theta2 / 8.0 + t4 / 384.0, c)
+    sinc_h = jnp.where(small, 0.5 - theta2 / 48.0 + t4 / 3840.0, s / t)
+    return cos_h, sinc_h
 
 
 def sinc(theta2):
@@ -194,7 +388,7 @@ def sinc(theta2):
 
     def exact(t2):
         t = jnp.sqrt(t2)
-        return jnp.sin(t) / t
+        return sin(t) / t
 
     return series_or_exact(theta2, series, exact)
 
@@ -208,7 +402,7 @@ def one_minus_cos_over_sq(theta2):
     def exact(t2):
         t = jnp.sqrt(t2)
         # 2 sin^2(t/2) avoids the cancellation in 1 - cos t.
-        s = jnp.sin(0.5 * t)
+        s = sin(0.5 * t)
         return 2.0 * s * s / t2
 
     return series_or_exact(theta2, series, exact)
@@ -222,7 +416,7 @@ def theta_minus_sin_over_cube(theta2):
 
     def exact(t2):
         t = jnp.sqrt(t2)
-        return (t - jnp.sin(t)) / (t2 * t)
+        return (t - sin(t)) / (t2 * t)
 
     # The exact form cancels badly much further out than the others.
     return series_or_exact(theta2, series, exact, threshold=jnp.finfo(theta2.dtype).eps ** 0.25)
@@ -241,7 +435,7 @@ def atan_ratio(s2, w):
     x2 = s2 / (w_safe * w_safe)
     series = 2.0 / w_safe * (1.0 - x2 / 3.0 + x2 * x2 / 5.0)
     s = jnp.sqrt(s2_safe)
-    exact = 2.0 * jnp.arctan2(s, w) / s
+    exact = 2.0 * atan2(s, w) / s
     return jnp.where(small, series, exact)
 
 
@@ -258,7 +452,8 @@ def half_cot_term(theta2):
 
     def exact(t2):
         h = 0.5 * jnp.sqrt(t2)
-        return (1.0 - h * jnp.cos(h) / jnp.sin(h)) / t2
+        s, c = sincos(h)
+        return (1.0 - h * c / s) / t2
 
     return series_or_exact(theta2, series, exact)
 

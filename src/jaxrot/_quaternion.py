@@ -12,11 +12,10 @@ from ._numerics import (
     check_broadcast,
     check_shape,
     common_float,
-    cos_half,
     float_input,
+    half_angle_terms,
     safe_atan2,
     safe_norm,
-    sinc_half,
 )
 
 
@@ -429,7 +428,8 @@ def _log_unit(q):
 def _exp_unit(v):
     """Unit quaternion of a rotation vector (no checks)."""
     t2 = jnp.sum(v * v, axis=-1)
-    return jnp.concatenate([cos_half(t2)[..., None], v * sinc_half(t2)[..., None]], -1)
+    w, k = half_angle_terms(t2)
+    return jnp.concatenate([w[..., None], v * k[..., None]], -1)
 
 
 def quat_slerp(
@@ -480,8 +480,9 @@ def quat_slerp(
     s2 = d1 * d1 + d2 * d2 + d3 * d3
     k = t * atan_ratio(s2, d0)  # t log d = k dv
     theta2 = k * k * s2
-    m = k * sinc_half(theta2)
-    alpha = (cos_half(theta2) - m * d0) * na
+    cos_h, sinc_h = half_angle_terms(theta2)
+    m = k * sinc_h
+    alpha = (cos_h - m * d0) * na
     beta = m * sign * nb
     return alpha[..., None] * q0 + beta[..., None] * q1
 

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from ._numerics import float_input
+from ._numerics import atan2, float_input, sincos
 
 
 def _mat2(a, b, c, d):
@@ -28,7 +28,7 @@ def so2_matrix(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
     Matrices, shape `(..., 2, 2)`.
     """
     alpha = float_input("so2_matrix", "alpha", alpha)
-    c, s = jnp.cos(alpha), jnp.sin(alpha)
+    s, c = sincos(alpha)
     return _mat2(c, -s, s, c)
 
 
@@ -46,7 +46,7 @@ def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
     Angles in $(-\pi, \pi]$, shape `(...)`.
     """
     R = float_input("so2_angle", "R", R, (2, 2))
-    a = jnp.arctan2(R[..., 1, 0], R[..., 0, 0])
+    a = atan2(R[..., 1, 0], R[..., 0, 0])
     # atan2(-0.0, -1) is -pi; the documented range is (-pi, pi].
     return jnp.where(a == -jnp.pi, jnp.pi, a)
 
@@ -68,7 +68,7 @@ def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 
     Matrices, shape `(..., 2, 2)`.
     """
     alpha = float_input("so2_reflection", "alpha", alpha)
-    c, s = jnp.cos(alpha), jnp.sin(alpha)
+    s, c = sincos(alpha)
     return _mat2(c, s, s, -c)
 
 
