@@ -213,8 +213,10 @@ def _poly_sincos(x):
     odd = (q & 1) == 1
     sin_x = jnp.where(odd, c, s)
     cos_x = jnp.where(odd, s, c)
-    sin_x = jnp.where(q >= 2, -sin_x, sin_x)
-    cos_x = jnp.where((q == 1) | (q == 2), -cos_x, cos_x)
+    # The signs as divisions by +-1 (exact): XLA counts a division as expensive, so the
+    # results are stored once rather than recomputed inside each consumer's loop.
+    sin_x = sin_x / jnp.where(q >= 2, -1.0, 1.0)
+    cos_x = cos_x / jnp.where((q == 1) | (q == 2), -1.0, 1.0)
     return sin_x, cos_x
 
 
@@ -284,7 +286,8 @@ def _poly_atan2(y, x):
     head = jnp.where(swap, half_pi, jnp.where(neg, 2 * half_pi, 0.0))
     tail = jnp.where(swap, tail, jnp.where(neg, 2 * tail, 0.0))
     a = (head + jnp.where(swap ^ neg, -a, a)) + tail
-    return jnp.where(jnp.signbit(y), -a, a)
+    # The sign as a division by +-1 (exact; see _poly_sincos).
+    return a / jnp.where(jnp.signbit(y), -1.0, 1.0)
 
 
 @jax.custom_jvp
