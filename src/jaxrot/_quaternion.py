@@ -42,6 +42,42 @@ def _hamilton(q, r):
     )
 
 
+# The signs of i r, j r and k r, whose components are r permuted by flips (below).
+_UNIT_PRODUCT_SIGNS = ((-1.0, 1.0, -1.0, 1.0), (-1.0, 1.0, 1.0, -1.0), (-1.0, -1.0, 1.0, 1.0))
+
+
+def _hamilton_flips(q, r):
+    """q·r = q0 r + q1 (i r) + q2 (j r) + q3 (k r), with i r = (-r1, r0, -r3, r2),
+    j r = (-r2, r3, r0, -r1) and k r = (-r3, -r2, r1, r0) written as flips of r. Whole
+    (..., 4) rows at a time: XLA:CPU vectorises this, while it writes the component form
+    one strided output component at a time (2.5x slower)."""
+    batch = r.shape[:-1]
+    pairs = r.reshape(batch + (2, 2))
+    i_r = jnp.flip(pairs, -1).reshape(batch + (4,))
+    j_r = jnp.flip(pairs, -2).reshape(batch + (4,))
+    k_r = jnp.flip(r, -1)
+    si, sj, sk = (jnp.asarray(s, r.dtype) for s in _UNIT_PRODUCT_SIGNS)
+    return (
+        q[..., :1] * r
+        + q[..., 1:2] * (si * i_r)
+        + q[..., 2:3] * (sj * j_r)
+        + q[..., 3:] * (sk * k_r)
+    )
+
+
+@jax.custom_jvp
+def _product(q, r):
+    return _hamilton_flips(q, r)
+
+
+@_product.defjvp
+def _product_jvp(primals, tangents):
+    # Derivatives through the component form: the transpose of the flips is a scatter,
+    # 4x slower than that of the component form (whose jvp sums both tangents in one
+    # expression per component).
+    return jax.jvp(_hamilton, primals, tangents)
+
+
 def _conj(q):
     return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
 
@@ -96,7 +132,7 @@ def quat_multiply(
     r = _quat("quat_multiply", "r", r)
     check_broadcast("quat_multiply", ("q", "r"), q.shape[:-1], r.shape[:-1])
     q, r = common_float(q, r)
-    return _hamilton(q, r)
+    return _product(q, r)
 
 
 def quat_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
