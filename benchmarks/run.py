@@ -560,6 +560,8 @@ def bench_primitives(n, repeats, min_time):
     import jax
     import jax.numpy as jnp
 
+    from jaxrot import _numerics as jaxrot_numerics
+
     rng = np.random.default_rng(3)
     x = _to_device((rng.uniform(-3, 3, n).astype(np.float32),))[0]
     y = _to_device((rng.uniform(-3, 3, n).astype(np.float32),))[0]
@@ -574,6 +576,8 @@ def bench_primitives(n, repeats, min_time):
         "cos": (jnp.cos, (x,)),
         "sin + cos": (lambda x: jnp.sin(x) + jnp.cos(x), (x,)),
         "arctan2": (jnp.arctan2, (x, y)),
+        "jaxrot sincos (polynomial)": (lambda x: sum(jaxrot_numerics.sincos(x)), (x,)),
+        "jaxrot atan2 (polynomial)": (jaxrot_numerics.atan2, (x, y)),
         "sum over a length-3 axis (jnp.sum)": (lambda v: jnp.sum(v * v, -1), (v,)),
         "sum over a length-3 axis (written out)": (
             lambda v: v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2],
@@ -591,6 +595,75 @@ def bench_primitives(n, repeats, min_time):
         pass
     print("  " + ", ".join(f"{k}: {t * 1e9:.2f} ns" for k, t in out.items()), flush=True)
     return {"n": n, "seconds_per_element": out}
+
+
+_BYTES = {
+    "f64": 8,
+    "f32": 4,
+    "f16": 2,
+    "bf16": 2,
+    "s64": 8,
+    "s32": 4,
+    "u32": 4,
+    "s8": 1,
+    "u8": 1,
+    "pred": 1,
+}
+_SKIP = {
+    "parameter",
+    "constant",
+    "get-tuple-element",
+    "tuple",
+    "bitcast",
+    "copy-start",
+    "copy-done",
+}
+
+
+def _hlo_traffic(compiled_text):
+    """(kernels, MB written) of the entry computation of an optimised HLO module: every
+    instruction other than parameters, constants, tuples and bitcasts is a kernel whose
+    outputs go to memory."""
+    import re
+
+    entry = compiled_text[compiled_text.index("ENTRY") :]
+    kernels, written = 0, 0
+    for line in entry.splitlines()[1:]:
+        m = re.match(r"\s*(?:ROOT )?%\S+ = (.+?) ([\w-]+)\(", line)
+        if not m or m.group(2) in _SKIP:
+            continue
+        kernels += 1
+        for dt, dims in re.findall(
+            r"\b(f64|f32|f16|bf16|s64|s32|u32|s8|u8|pred)\[([\d,]*)\]", m.group(1)
+        ):
+            size = int(np.prod([int(d) for d in dims.split(",") if d])) if dims else 1
+            written += size * _BYTES[dt]
+    return kernels, written / 1e6
+
+
+def hlo_profile(ops, n):
+    """What XLA:CPU made of each op at batch size n: kernels and bytes written by the
+    forward and by value_and_grad of the sum (from the optimised HLO, no timing)."""
+    import jax
+
+    out = {}
+    for op in ops:
+        args = _to_device(make_inputs(op, n)["wxyz"])
+        f = jaxrot_fn(op)
+        vg = jax.value_and_grad(lambda *a, f=f: f(*a).sum(), argnums=tuple(range(len(args))))
+        row = {}
+        for name, fn in (("forward", f), ("grad", vg)):
+            kernels, mb = _hlo_traffic(jax.jit(fn).lower(*args).compile().as_text())
+            row[name] = {"kernels": kernels, "mb_written": mb}
+        row["input_mb"] = sum(a.size * a.dtype.itemsize for a in args) / 1e6
+        out[op] = row
+        print(
+            f"  {op:22s} forward {row['forward']['kernels']:3d} kernels "
+            f"{row['forward']['mb_written']:7.1f} MB, value_and_grad "
+            f"{row['grad']['kernels']:3d} kernels {row['grad']['mb_written']:7.1f} MB",
+            flush=True,
+        )
+    return {"n": n, "ops": out}
 
 
 # --------------------------------------------------------------------------------------
@@ -723,6 +796,24 @@ def markdown(result):
         ]
         for name, t in prim["seconds_per_element"].items():
             lines.append(f"| {name} | {t * 1e9:.2f} |")
+        lines.append("")
+    hlo = result.get("hlo")
+    if hlo:
+        lines += [
+            f"**What XLA:CPU made of each op** (optimised HLO, N = {hlo['n']:,}): kernels "
+            "(fusions and other ops of the entry computation) and the bytes their outputs "
+            "write, for the forward and for `value_and_grad` of the sum",
+            "",
+            "| op | input MB | forward kernels | forward MB written | grad kernels | "
+            "grad MB written |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for op, row in hlo["ops"].items():
+            f, g = row["forward"], row["grad"]
+            lines.append(
+                f"| `{op}` | {row['input_mb']:.0f} | {f['kernels']} | {f['mb_written']:.0f} | "
+                f"{g['kernels']} | {g['mb_written']:.0f} |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -890,6 +981,11 @@ def main(argv=None):
         print("primitives (N = 1,000,000 elements):", flush=True)
         primitives = bench_primitives(1_000_000, repeats, min_time)
 
+    profile = None
+    if not a.quick and not a.no_primitives:
+        print("HLO (N = 1,000,000):", flush=True)
+        profile = hlo_profile(ops, 1_000_000)
+
     out_rows = []
     for r in rows:
         best, who = r.best_peer()
@@ -917,6 +1013,7 @@ def main(argv=None):
         "rows": out_rows,
         "fitting": fitting,
         "primitives": primitives,
+        "hlo": profile,
     }
     result["missed_targets"] = targets(result)
     print()

@@ -27,3 +27,19 @@ def test_benchmark_quick(tmp_path):
     assert "kabsch" in res["fitting"] and "vmap_kabsch" in res["fitting"]
     assert "| `quat_to_matrix` |" in md.read_text()
     assert png.stat().st_size > 1000
+
+
+def test_hlo_profile_counts_kernels_and_bytes():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import run
+    finally:
+        sys.path.pop(0)
+    prof = run.hlo_profile(["quat_multiply", "matrix_to_quat"], 1000)["ops"]
+    qm = prof["quat_multiply"]
+    # Two (1000, 4) float32 inputs; the forward writes at least its (1000, 4) output.
+    assert qm["input_mb"] == 2 * 1000 * 4 * 4 / 1e6
+    assert qm["forward"]["kernels"] >= 1 and qm["forward"]["mb_written"] >= 0.016
+    # The gradient writes at least both input gradients.
+    assert qm["grad"]["mb_written"] >= 0.032
+    assert prof["matrix_to_quat"]["grad"]["kernels"] > prof["matrix_to_quat"]["forward"]["kernels"]
