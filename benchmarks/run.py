@@ -31,6 +31,13 @@ Ratios: `jaxrot/stream`, `jaxrot/peer` (against the fastest peer), `grad/fwd`
 (`jax.value_and_grad` of `sum(op(x))` with respect to every input, over jaxrot's forward
 time) and `compile` (wall time of the first call of a freshly jitted op: trace, lower,
 compile and one run, at the smallest N).
+
+Allocator: a fresh output of a few tens of MB is above glibc's mmap threshold, so every
+call would page-fault its output in (2-4x on the (N, 3, 3) ops at N = 10^6, for jaxrot,
+the baseline and the peers alike, and bimodal from call to call). The script therefore
+re-executes itself once with `MALLOC_MMAP_MAX_=0` and a large `MALLOC_TRIM_THRESHOLD_`,
+so that freed buffers are reused, as in a long-running program; `--default-malloc` keeps
+the environment as it is.
 """
 
 from __future__ import annotations
@@ -354,6 +361,11 @@ def bench_ops(ops, sizes, repeats, min_time, peers, grads=True, compile_times=Tr
 
     rows = []
     for n in sizes:
+        # One untimed call of every op first, so that the allocator's heap has grown to this
+        # size's high-water mark before any figure is taken (else the first op pays for it).
+        for op in ops:
+            args = _to_device(make_inputs(op, n)["wxyz"])
+            _block(jax.jit(jaxrot_fn(op))(*args))
         for op in ops:
             data = make_inputs(op, n)
             args = _to_device(data["wxyz"])
@@ -735,7 +747,7 @@ def markdown(result):
         f"scipy {info['scipy']}, jaxlie {info['jaxlie']}, jaxrot {info['jaxrot']}. "
         f"Load average {result['load_before']:.2f} before, {result['load_after']:.2f} after "
         f"the run. Median of {result['repeats']} runs, float32, time per call for the "
-        "whole batch.",
+        f"whole batch. Allocator: {result.get('malloc', 'default')}.",
         "",
     ]
     rows = result["rows"]
@@ -932,8 +944,16 @@ def main(argv=None):
     p.add_argument(
         "--clock", choices=("wall", "cpu"), default="wall", help="wall (default) or CPU time"
     )
+    p.add_argument(
+        "--default-malloc",
+        action="store_true",
+        help="do not re-execute with glibc's mmap disabled (see the module docstring)",
+    )
     p.add_argument("--scipy-jax-worker", action="store_true", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
+    if argv is None and not a.default_malloc and "MALLOC_MMAP_MAX_" not in os.environ:
+        env = dict(os.environ, MALLOC_MMAP_MAX_="0", MALLOC_TRIM_THRESHOLD_="4000000000")
+        os.execve(sys.executable, [sys.executable, *sys.argv], env)
 
     ops = tuple(a.ops.split(",")) if a.ops else (QUICK_OPS if a.quick else OPS)
     for op in ops:
@@ -1014,6 +1034,11 @@ def main(argv=None):
         "fitting": fitting,
         "primitives": primitives,
         "hlo": profile,
+        "malloc": (
+            "glibc, MALLOC_MMAP_MAX_=" + os.environ["MALLOC_MMAP_MAX_"]
+            if "MALLOC_MMAP_MAX_" in os.environ
+            else "default"
+        ),
     }
     result["missed_targets"] = targets(result)
     print()
