@@ -111,18 +111,23 @@ DEGREES = {
 }
 
 
+def _odd(fn, umax):
+    """The spec of fn(r) = r + r^3 P(r^2) for an odd fn on |r| <= sqrt(umax)."""
+    return (
+        lambda u: (fn(sqrt_d(u)) - sqrt_d(u)) / (u * sqrt_d(u)),
+        lambda u: u,
+        umax,
+        fn,
+        lambda c, r: r + r**3 * poly(c, r * r),
+    )
+
+
 def fit_all():
     """`{dtype: {name: (coefficients, max error in half-ulps)}}` for every polynomial."""
     quarter = (PI / 4) ** 2
     t8 = (sqrt_d(D(2)) - 1) ** 2  # tan(pi/8)^2
     specs = {
-        "sin": (
-            lambda u: (sin_d(sqrt_d(u)) - sqrt_d(u)) / (u * sqrt_d(u)),
-            lambda u: u,
-            quarter,
-            sin_d,
-            lambda c, r: r + r**3 * poly(c, r * r),
-        ),
+        "sin": _odd(sin_d, quarter),
         "cos": (
             lambda u: (cos_d(sqrt_d(u)) - 1 + u / 2) / (u * u),
             lambda u: u * u,
@@ -130,13 +135,7 @@ def fit_all():
             cos_d,
             lambda c, r: 1 - r * r / 2 + r**4 * poly(c, r * r),
         ),
-        "atan": (
-            lambda u: (atan_d(sqrt_d(u)) - sqrt_d(u)) / (u * sqrt_d(u)),
-            lambda u: u,
-            t8,
-            atan_d,
-            lambda c, r: r + r**3 * poly(c, r * r),
-        ),
+        "atan": _odd(atan_d, t8),
     }
     half_ulp = {"float32": D(2) ** -24, "float64": D(2) ** -53}
     out = {}
