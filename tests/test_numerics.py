@@ -78,6 +78,21 @@ def test_sincos_special_values(dtype):
     assert np.isnan(s[0]) and np.isnan(c[0]) and s[1] == pytest.approx(np.sin(1.0), rel=1e-6)
 
 
+def test_sincos_fast_path_keeps_signed_zeros(dtype):
+    # Without an infinity or a large value in the array, so that the polynomial path runs.
+    x = jnp.asarray([-0.0, 0.0, 1.0], dtype)
+    s, c = jax.jit(nm.sincos)(x)
+    assert np.signbit(np.asarray(s[0])) and not np.signbit(np.asarray(s[1]))
+    np.testing.assert_array_equal(np.asarray(c[:2]), [1.0, 1.0])
+
+
+def test_integer_arguments_differentiate():
+    # An integer argument has a float0 tangent; the functions promote before their JVPs.
+    np.testing.assert_allclose(jax.grad(lambda x: nm.atan2(1, x))(2.0), -0.2, rtol=1e-6)
+    np.testing.assert_allclose(jax.grad(lambda y: nm.atan2(y, 2))(1.0), 0.4, rtol=1e-6)
+    np.testing.assert_allclose(nm.sincos(3)[0], np.sin(3.0), rtol=1e-6)
+
+
 def test_sincos_vmap_and_grad(dtype):
     x = jnp.asarray(np.linspace(-7, 7, 31), dtype)
     # Under vmap both paths run (the cond becomes a select); XLA may contract the

@@ -55,6 +55,38 @@ def test_quat_multiply_matches_notes_and_scipy(dtype):
     assert_quat_close(got, ref, 10 * tol(dtype), "quat_multiply(r, q) vs SciPy r * q")
 
 
+@pytest.mark.parametrize("jit", [False, True])
+def test_quat_times_conjugate(dtype, jit):
+    # q q* = q* q = (|q|², 0, 0, 0). Eagerly the terms cancel pairwise to exact zeros;
+    # under jit XLA may contract a multiply-add into an FMA, which leaves an ulp or so.
+    q = jnp.asarray(np.random.default_rng(46).normal(size=(N_REF, 4)).astype(dtype))
+    mul = jax.jit(jaxrot.quat_multiply) if jit else jaxrot.quat_multiply
+    n2 = np.sum(np.asarray(q, np.float64) ** 2, -1)
+    for p in (mul(q, jaxrot.quat_conjugate(q)), mul(jaxrot.quat_conjugate(q), q)):
+        if jit:
+            bound = 4 * np.finfo(dtype).eps * n2[:, None]
+            assert np.all(np.abs(np.asarray(p[:, 1:], np.float64)) <= bound)
+        else:
+            np.testing.assert_array_equal(np.asarray(p[:, 1:]), 0.0)
+        assert_close(p[:, 0], n2, 10 * tol(dtype), "|q|²")
+
+
+def test_quat_multiply_value_under_jvp_and_broadcasting(dtype):
+    rng = np.random.default_rng(47)
+    q = jnp.asarray(rng.normal(size=(5, 1, 4)).astype(dtype))
+    r = jnp.asarray(rng.normal(size=(3, 4)).astype(dtype))
+    p = jaxrot.quat_multiply(q, r)
+    assert p.shape == (5, 3, 4)
+    assert_close(p, _notes_product(np.asarray(q), np.asarray(r)), 10 * tol(dtype), "broadcast")
+    # The derivatives go through the component form; the value agrees to rounding.
+    val, tan = jax.jvp(jaxrot.quat_multiply, (q, r), (r[:1, None, :] + 0 * q, 2 * r))
+    eps = np.finfo(dtype).eps
+    np.testing.assert_allclose(val, p, rtol=0, atol=4 * eps * float(jnp.max(jnp.abs(p))))
+    expected = _notes_product(np.asarray(r[:1, None, :] + 0 * q), np.asarray(r))
+    expected = expected + _notes_product(np.asarray(q), 2 * np.asarray(r))
+    assert_close(tan, expected, 10 * tol(dtype), "tangent")
+
+
 def test_quat_to_matrix_vs_scipy(dtype):
     q = sample_quats(seed=43)
     R = jaxrot.quat_to_matrix(q.astype(dtype))

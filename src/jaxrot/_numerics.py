@@ -213,6 +213,8 @@ def _poly_sincos(x):
     odd = (q & 1) == 1
     sin_x = jnp.where(odd, c, s)
     cos_x = jnp.where(odd, s, c)
+    # sin(-0) = -0, which the reduction loses (-0 - 0 k = +0).
+    sin_x = jnp.where(x == 0, x, sin_x)
     # The signs as divisions by +-1 (exact): XLA counts a division as expensive, so the
     # results are stored once rather than recomputed inside each consumer's loop.
     sin_x = sin_x / jnp.where(q >= 2, -1.0, 1.0)
@@ -226,13 +228,6 @@ def _libm_sincos(x):
 
 @jax.custom_jvp
 def _sincos(x):
-    """`(sin x, cos x)`, vectorised; values within 2 ulp of NumPy's.
-
-    Where |x| is small enough for an exact Cody-Waite reduction (|x| < 2^15 pi/2 in
-    float32, 2^25 pi/2 in float64) the result is a polynomial. One larger element sends
-    the whole array to `jnp.sin`/`jnp.cos` (a `lax.cond` on the array, so under `vmap`
-    both run). Other dtypes always use `jnp.sin`/`jnp.cos`.
-    """
     dt = x.dtype
     if dt not in _POLY:
         return _libm_sincos(x)
@@ -245,13 +240,24 @@ def _sincos(x):
 @_sincos.defjvp
 def _sincos_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
-    s, c = sincos(x)
+    s, c = _sincos(x)
     return (s, c), (c * dx, -s * dx)
 
 
 # jit: an eager caller gets one compiled kernel (not forty dispatched primitives), and the
-# cond's branches are traced once; inside another jit this is inlined.
-sincos = jax.jit(_sincos)
+# cond's branches are traced once; inside another jit this is inlined. The promotion to a
+# float comes before the custom JVP, which so never sees an integer's float0 tangent.
+@jax.jit
+def sincos(x):
+    """`(sin x, cos x)`, vectorised; values within 2 ulp of NumPy's.
+
+    Where |x| <= 2^15 pi/2 (float32) or 2^25 pi/2 (float64), an exact Cody-Waite reduction
+    and a polynomial. One larger element sends the whole array to `jnp.sin`/`jnp.cos` (a
+    `lax.cond` on the array, so under `vmap` both run). Other dtypes always use
+    `jnp.sin`/`jnp.cos`. Signed zeros are kept (sin(-0) = -0); XLA:CPU flushes subnormal
+    arguments to zero, so their sine is a zero of the same sign.
+    """
+    return _sincos(as_float(x))
 
 
 def sin(x):
@@ -292,9 +298,6 @@ def _poly_atan2(y, x):
 
 @jax.custom_jvp
 def _atan2(y, x):
-    """`jnp.arctan2(y, x)`, vectorised, with the same signed-zero and infinity cases;
-    values within 2 ulp of NumPy's. Dtypes other than float32/float64 use `jnp.arctan2`."""
-    y, x = jnp.broadcast_arrays(*common_float(y, x))
     if x.dtype not in _POLY:
         return jnp.arctan2(y, x)
     return _poly_atan2(y, x)
@@ -303,13 +306,16 @@ def _atan2(y, x):
 @_atan2.defjvp
 def _atan2_jvp(primals, tangents):
     (y, x), (dy, dx) = primals, tangents
-    y, x = jnp.broadcast_arrays(*common_float(y, x))
-    out = atan2(y, x)
     # d atan2 = (x dy - y dx) / (x^2 + y^2), as for jnp.arctan2 (NaN at the origin).
-    return out, (x * dy - y * dx) / (x * x + y * y)
+    return _atan2(y, x), (x * dy - y * dx) / (x * x + y * y)
 
 
-atan2 = jax.jit(_atan2)
+@jax.jit
+def atan2(y, x):
+    """`jnp.arctan2(y, x)`, vectorised, with the same signed-zero and infinity cases;
+    values within 2 ulp of NumPy's. Dtypes other than float32/float64 use `jnp.arctan2`.
+    The arguments are promoted to one float dtype and broadcast before the custom JVP."""
+    return _atan2(*jnp.broadcast_arrays(*common_float(y, x)))
 
 
 # --------------------------------------------------------------------------------------

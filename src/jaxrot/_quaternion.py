@@ -31,12 +31,15 @@ def _hamilton(q, r):
     """The notes' product q·r, no checks (broadcasts like jnp arithmetic)."""
     q0, q1, q2, q3 = _parts(q)
     r0, r1, r2, r3 = _parts(r)
+    # Summed as (q0 r + q3 k r) + (q1 i r + q2 j r), the order of _hamilton_flips: the two
+    # forms give the same values, and the terms of q q* cancel exactly (up to the FMAs XLA
+    # may form under jit).
     return jnp.stack(
         [
-            q0 * r0 - q1 * r1 - q2 * r2 - q3 * r3,
-            r0 * q1 + q0 * r1 + q2 * r3 - q3 * r2,
-            r0 * q2 + q0 * r2 + q3 * r1 - q1 * r3,
-            r0 * q3 + q0 * r3 + q1 * r2 - q2 * r1,
+            (q0 * r0 - q3 * r3) + (-(q1 * r1) - q2 * r2),
+            (q0 * r1 - q3 * r2) + (q1 * r0 + q2 * r3),
+            (q0 * r2 + q3 * r1) + (q2 * r0 - q1 * r3),
+            (q0 * r3 + q3 * r0) + (q1 * r2 - q2 * r1),
         ],
         -1,
     )
@@ -57,11 +60,10 @@ def _hamilton_flips(q, r):
     j_r = jnp.flip(pairs, -2).reshape(batch + (4,))
     k_r = jnp.flip(r, -1)
     si, sj, sk = (jnp.asarray(s, r.dtype) for s in _UNIT_PRODUCT_SIGNS)
-    return (
-        q[..., :1] * r
-        + q[..., 1:2] * (si * i_r)
-        + q[..., 2:3] * (sj * j_r)
-        + q[..., 3:] * (sk * k_r)
+    # Paired as (q0 r + q3 k r) + (q1 i r + q2 j r), so that the terms of q q* and q* q
+    # cancel exactly, as in the component form (unless XLA fuses a pair into an FMA).
+    return (q[..., :1] * r + q[..., 3:] * (sk * k_r)) + (
+        q[..., 1:2] * (si * i_r) + q[..., 2:3] * (sj * j_r)
     )
 
 
@@ -74,7 +76,9 @@ def _product(q, r):
 def _product_jvp(primals, tangents):
     # Derivatives through the component form: the transpose of the flips is a scatter,
     # 4x slower than that of the component form (whose jvp sums both tangents in one
-    # expression per component).
+    # expression per component). Its value is the forward's, but for the multiply-adds
+    # that XLA contracts into FMAs differently in the two forms (at most eps, absolute);
+    # taking the value from the flips instead makes the gradient 3x slower.
     return jax.jvp(_hamilton, primals, tangents)
 
 
