@@ -389,19 +389,6 @@ def half_angle_terms(theta2):
     return cos_h, sinc_h
 
 
-def sinc(theta2):
-    """sin(theta)/theta as a function of theta^2."""
-
-    def series(t2):
-        return 1.0 - t2 / 6.0 + t2 * t2 / 120.0
-
-    def exact(t2):
-        t = jnp.sqrt(t2)
-        return sin(t) / t
-
-    return series_or_exact(theta2, series, exact)
-
-
 def one_minus_cos_over_sq(theta2):
     """(1 - cos theta)/theta^2 as a function of theta^2."""
 
@@ -485,7 +472,3 @@ def wrap_angle(x):
     # The subtraction rounds, and can land an ulp outside the interval.
     y = jnp.where(y > jnp.pi, y - two_pi, y)
     return jnp.where(y <= -jnp.pi, y + two_pi, y)
-
-
-def nan_like(x):
-    return jnp.full_like(x, jnp.nan)
