@@ -148,3 +148,65 @@ def test_numpy_and_lists_in_jax_arrays_out():
     )
     axis, angle = jaxrot.matrix_to_axis_angle(np.eye(3).tolist())
     assert isinstance(axis, jax.Array) and isinstance(angle, jax.Array)
+
+
+# --------------------------------------------------------------------------------------
+# Every dtype and batch shape, empty ones included
+# --------------------------------------------------------------------------------------
+
+DTYPES = (jnp.float16, jnp.bfloat16, jnp.float32, jnp.float64)
+SHAPES = ((), (1,), (3, 1, 2, 1), (0,), (3, 0), (0, 2), (2, 0, 1))
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=lambda d: jnp.dtype(d).name)
+def test_scipy_and_jaxlie_every_dtype_and_shape(dtype):
+    # (0, 4) in float64 used to give a Rotation whose every method raised "buffer source
+    # array is read-only": SciPy kept the read-only NumPy view of the JAX buffer.
+    for shape in SHAPES:
+        q = jnp.asarray(unit_quats(shape, seed=len(shape)), dtype=dtype)
+        want = np.asarray(jaxrot.quat_to_matrix(q.astype(jnp.float64)))
+        rot = to_scipy(q)
+        assert rot.as_matrix().shape == (*shape, 3, 3)
+        np.testing.assert_allclose(rot.as_matrix(), want, atol=1e-14)
+        assert rot.inv().as_quat().shape == (*shape, 4)
+        back = from_scipy(rot, dtype=dtype)
+        assert back.shape == (*shape, 4) and back.dtype == dtype
+        np.testing.assert_allclose(
+            np.asarray(jaxrot.quat_to_matrix(back.astype(jnp.float64))),
+            want,
+            atol=float(jnp.finfo(dtype).eps) * 4,
+        )
+        if shape and 0 in shape:
+            assert from_scipy(rot).shape == (*shape, 4)
+            assert from_scipy(Rotation.from_quat(np.zeros((*shape, 4)))).shape == (*shape, 4)
+    jaxlie = pytest.importorskip("jaxlie")
+    for shape in SHAPES:
+        q = jnp.asarray(unit_quats(shape, seed=1), dtype=dtype)
+        so3 = to_jaxlie(q)
+        assert isinstance(so3, jaxlie.SO3) and so3.wxyz.shape == (*shape, 4)
+        assert so3.wxyz.dtype == dtype
+        back = from_jaxlie(so3)
+        assert back.shape == (*shape, 4) and back.dtype == dtype
+        assert so3.as_matrix().shape == (*shape, 3, 3)
+
+
+def test_to_scipy_undefined_quaternions_and_bad_options():
+    # A SciPy Rotation cannot hold NaN: say which quaternion, naming to_scipy.
+    for bad, where in (
+        (np.zeros(4), ""),
+        (np.array([[1.0, 0, 0, 0], [np.nan, 0, 0, 1]]), "at index (1,)"),
+        (np.array([[[1.0, 0, 0, 0]], [[0, np.inf, 0, 0]]]), "at index (1, 0)"),
+    ):
+        with pytest.raises(
+            ValueError, match=r"^to_scipy: argument `q`.*zero or not finite"
+        ) as info:
+            to_scipy(bad)
+        assert where in str(info.value)
+    with pytest.raises(TypeError, match=r"^to_scipy: argument `q` must be real"):
+        to_scipy(np.zeros(4, np.complex64))
+    rot = Rotation.identity()
+    for bad in (jnp.int32, "int8", bool):
+        with pytest.raises(TypeError, match=r"^from_scipy: option `dtype` must be a floating"):
+            from_scipy(rot, dtype=bad)
+    with pytest.raises(TypeError, match=r"^from_scipy: option `dtype` must be a dtype"):
+        from_scipy(rot, dtype="not a dtype")

@@ -45,17 +45,37 @@ def to_scipy(q: Float[ArrayLike, "*batch 4"]) -> Rotation:
 
     **Arguments:**
 
-    - `q`: quaternions `[w, x, y, z]`, shape `(..., 4)`, any non-zero norm (SciPy
-      normalises them).
+    - `q`: quaternions `[w, x, y, z]`, shape `(..., 4)`, any dtype, any batch shape
+      including empty ones such as `(0, 4)`; any finite non-zero norm (SciPy normalises
+      them).
 
     **Returns:**
 
     A `scipy.spatial.transform.Rotation` with batch shape `(...)` (a single rotation
     for shape `(4,)`).
+
+    **Raises:**
+
+    `ValueError` (naming the first offending index) if a quaternion is zero or not
+    finite: a SciPy `Rotation` cannot hold an undefined rotation, unlike a jaxrot array,
+    which would carry NaN. This is the one value check, possible because `to_scipy` is
+    not traceable anyway.
     """
     transform = _require("scipy.spatial.transform", "to_scipy", "scipy")
     q = float_input("to_scipy", "q", q, (4,))
-    xyzw = np.asarray(quat_to_xyzw(q), dtype=np.float64)
+    # A writable copy: SciPy keeps the array it is given when it needs no normalising
+    # (an empty batch), and its Cython code cannot take a read-only NumPy view of a
+    # JAX buffer.
+    xyzw = np.array(quat_to_xyzw(q), dtype=np.float64, copy=True)
+    bad = ~(np.all(np.isfinite(xyzw), axis=-1) & np.any(xyzw != 0, axis=-1))
+    if np.any(bad):
+        index = tuple(int(i) for i in np.argwhere(np.atleast_1d(bad))[0])
+        where = f" at index {index}" if xyzw.ndim > 1 else ""
+        raise ValueError(
+            f"to_scipy: argument `q` holds a quaternion that is zero or not finite{where}, "
+            f"got {np.atleast_2d(xyzw).reshape(-1, 4)[np.flatnonzero(bad)[0]].tolist()} "
+            "(x, y, z, w); a SciPy Rotation cannot represent it"
+        )
     return transform.Rotation.from_quat(xyzw)
 
 
@@ -69,8 +89,9 @@ def from_scipy(rotation: Rotation, *, dtype: Any = None) -> Float[Array, "*batch
     **Arguments:**
 
     - `rotation`: a `scipy.spatial.transform.Rotation`, single or batched.
-    - `dtype`: the output dtype (keyword-only); default: JAX's default float
-      (float64 under `jax_enable_x64`, else float32).
+    - `dtype`: the output dtype (keyword-only), a floating dtype (float16, bfloat16,
+      float32, float64); default: JAX's default float (float64 under
+      `jax_enable_x64`, else float32).
 
     **Returns:**
 
@@ -83,9 +104,16 @@ def from_scipy(rotation: Rotation, *, dtype: Any = None) -> Float[Array, "*batch
             f"from_scipy: argument `rotation` must be a scipy.spatial.transform.Rotation, "
             f"got {type(rotation).__name__}"
         )
-    xyzw = np.asarray(rotation.as_quat())
     if dtype is None:
         dtype = jnp.result_type(float)
+    else:
+        try:
+            dtype = jnp.dtype(dtype)
+        except TypeError:
+            raise TypeError(f"from_scipy: option `dtype` must be a dtype, got {dtype!r}") from None
+        if not jnp.issubdtype(dtype, jnp.floating):
+            raise TypeError(f"from_scipy: option `dtype` must be a floating dtype, got {dtype}")
+    xyzw = np.array(rotation.as_quat(), dtype=np.float64, copy=True)
     return quat_canonicalize(quat_from_xyzw(jnp.asarray(xyzw, dtype=dtype)))
 
 
