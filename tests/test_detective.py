@@ -282,3 +282,46 @@ def test_errors():
         identify_euler_convention(np.zeros((2, 3, 3)), np.zeros((3, 3)))
     with pytest.raises(TypeError, match="outside jit"):
         jax.jit(identify_euler_convention)(jnp.eye(3), jnp.zeros(3))
+
+
+def test_bad_options():
+    R, a = np.eye(3), np.zeros(3)
+    for bad in (-1e-3, -1e-300, -np.inf, np.inf, np.nan):
+        with pytest.raises(ValueError) as info:
+            identify_euler_convention(R, a, atol=bad)
+        msg = str(info.value)
+        assert msg.startswith("identify_euler_convention: argument `atol`"), msg
+        assert ">= 0" in msg
+    for bad in ("1e-3", True, np.array([1e-3, 1e-3]), 1j):
+        with pytest.raises(TypeError, match=r"identify_euler_convention: argument `atol`"):
+            identify_euler_convention(R, a, atol=bad)
+    for bad in ("no", "yes", "", 1, 0, None, jnp.asarray(True)):
+        with pytest.raises(TypeError, match=r"identify_euler_convention: option `degrees`"):
+            identify_euler_convention(R, a, degrees=bad)
+    with pytest.raises(TypeError, match=r"identify_euler_convention: argument `R` must be real"):
+        identify_euler_convention(R + 0j, a)
+    # Valid spellings: 0 is an exact match, NumPy scalars and bools are fine.
+    r = identify_euler_convention(R, a, atol=0)
+    assert r.atol == 0.0 and len(r) == 96
+    r = identify_euler_convention(R, [0.0, 0.0, 90.0], atol=np.float32(1e-6), degrees=np.bool_(1))
+    assert r.degrees is True and type(r.atol) is float
+    assert found(r) == found(identify_euler_convention(R, [0.0, 0.0, np.pi / 2], atol=1e-6))
+
+
+@pytest.mark.parametrize("atol", [1e-12, 1e-9, 1e-6, 1e-4, 1e-2])
+def test_is_rotation_whenever_a_candidate_matches(atol):
+    """A rotation with every entry moved by at most `atol` (random moves and the worst
+    corners, ±atol everywhere) still matches its convention within `atol`, so it must
+    count as a rotation at that `atol`; moved by 10 atol along R it must not."""
+    rng = np.random.default_rng(int(-math.log10(atol)))
+    angles = rng.uniform(-1.5, 1.5, (64, 3))
+    R = Rotation.from_euler("ZXY", angles).as_matrix()
+    E = rng.uniform(-1, 1, R.shape)
+    E[:16] = np.sign(E[:16])  # corners
+    E[16:32] = np.sign(R[16:32])  # along the entries: grows every column
+    moved = R + 0.999 * atol * E  # a margin for the rounding of R itself
+    r = identify_euler_convention(moved, angles, atol=atol)
+    assert ("ZXY", True, False) in found(r)
+    assert r.is_rotation, (r.orthogonality_error, r.determinant)
+    scaled = R * (1 + 10 * atol)  # orthogonality error ~ 20 atol
+    assert not identify_euler_convention(scaled, angles, atol=atol).is_rotation

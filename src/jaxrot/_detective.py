@@ -17,7 +17,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from ._euler import _AXIS_SEQUENCES, euler_to_matrix
-from ._numerics import check_broadcast, float_input
+from ._numerics import check_broadcast, check_flag, check_tolerance, float_input
 
 _FN = "identify_euler_convention"
 
@@ -93,7 +93,7 @@ class EulerIdentification:
     - `batch_shape`: the broadcast batch shape of `R` (shape `(..., 3, 3)`) and `angles`
       (shape `(..., 3)`).
     - `orthogonality_error`: max |RᵀR − I| over the batch; large values mean `R` is not
-      a rotation at all (a typo in the matrix, for example).
+      a rotation at all (a typo in the matrix, for example); see `is_rotation`.
     - `determinant`: the determinant of `R` furthest from +1, over the batch.
     """
 
@@ -120,9 +120,18 @@ class EulerIdentification:
 
     @property
     def is_rotation(self) -> bool:
-        """Whether `R` is a rotation matrix (orthogonal, det +1) to within `atol`."""
+        """Whether `R` can be a rotation matrix with entries off by at most `atol`.
+
+        An entry error of at most δ = `atol` moves RᵀR − I by at most 2√3 δ + 3δ² and
+        det R − 1 by at most 3√3 δ + 18δ² + 27δ³ (first order: each column of a rotation
+        has ℓ1 norm at most √3), so those are the bounds checked. A matrix that some
+        candidate reproduces within `atol` is therefore always a rotation here.
+        """
+        d = self.atol
+        orth_bound = 2 * math.sqrt(3) * d + 3 * d * d
+        det_bound = 3 * math.sqrt(3) * d + 18 * d * d + 27 * d**3
         return bool(
-            self.orthogonality_error <= self.atol and abs(self.determinant - 1) <= self.atol
+            self.orthogonality_error <= orth_bound and abs(self.determinant - 1) <= det_bound
         )
 
     def summary(self) -> str:
@@ -143,9 +152,14 @@ class EulerIdentification:
 
     def table(self) -> str:
         """The matches (or, if none, the nearest few candidates) as a text table."""
+        return "\n".join(self._table_lines())
+
+    def _table_lines(self, notes: tuple[str, ...] = (), warn_rotation: bool = True) -> list[str]:
+        # The command line adds notes under the summary (rounding of printed digits) and
+        # drops the not-a-rotation warning when that is explained by rounding.
         rows = self.matches or self.candidates[:_TABLE_ROWS_WHEN_NOTHING_MATCHES]
-        lines = [self.summary()]
-        if not self.is_rotation:
+        lines = [self.summary(), *notes]
+        if warn_rotation and not self.is_rotation:
             lines.append(
                 f"warning: R is not a rotation matrix (max |RᵀR - I| = "
                 f"{self.orthogonality_error:.3g}, det = {self.determinant:.6g}); "
@@ -165,7 +179,7 @@ class EulerIdentification:
         widths = [max(len(r[k]) for r in [header, *body]) for k in range(len(header))]
         for r in [header, *body]:
             lines.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
-        return "\n".join(lines)
+        return lines
 
     def to_dict(self) -> dict:
         """A JSON-ready dictionary (used by `jaxrot identify --json`)."""
@@ -270,10 +284,12 @@ def identify_euler_convention(
     - `R`: rotation matrices, shape `(..., 3, 3)`, acting on column vectors.
     - `angles`: the claimed angles, shape `(..., 3)`, in the order of the letters of the
       convention; broadcast against `R`'s batch shape.
-    - `degrees`: whether `angles` are in degrees (keyword-only).
-    - `atol`: largest absolute entry error that counts as a match (keyword-only). Defaults
-      to sqrt(eps) of the dtype (1.5e-8 for float64, 3.5e-4 for float32), which is
-      loose enough for matrices printed with 8 (float32: 4) decimals; pass a larger
+    - `degrees`: whether `angles` are in degrees (keyword-only); `True` or `False`
+      (a NumPy bool is fine), anything else raises a `TypeError`.
+    - `atol`: largest absolute entry error that counts as a match (keyword-only), a
+      finite number >= 0 (a negative, NaN or infinite value raises a `ValueError`).
+      Defaults to sqrt(eps) of the dtype (1.5e-8 for float64, 3.5e-4 for float32), which
+      is loose enough for matrices printed with 8 (float32: 4) decimals; pass a larger
       value for matrices typed in with fewer digits.
 
     **Returns:**
@@ -296,10 +312,12 @@ def identify_euler_convention(
     result.matches[0].call        # 'jaxrot.euler_to_matrix(angles, "xyz")'
     ```
     """
-    if isinstance(R, jax.core.Tracer) or isinstance(angles, jax.core.Tracer):
+    if any(isinstance(x, jax.core.Tracer) for x in (R, angles, atol, degrees)):
         raise TypeError(
             f"{_FN} is plain Python and cannot be traced: call it outside jit/vmap/grad"
         )
+    degrees = check_flag(_FN, "degrees", degrees)
+    atol = check_tolerance(_FN, "atol", atol)
     R = float_input(_FN, "R", R, (3, 3))
     angles = float_input(_FN, "angles", angles, (3,))
     dtype = jnp.result_type(R, angles)
@@ -310,7 +328,6 @@ def identify_euler_convention(
         raise ValueError(f"{_FN}: needs at least one matrix, got an empty batch {batch}")
     if atol is None:
         atol = _default_atol(dtype)
-    atol = float(atol)
 
     R = jnp.broadcast_to(R, (*batch, 3, 3))
     angles = jnp.broadcast_to(angles, (*batch, 3))
