@@ -266,3 +266,178 @@ def test_nan_is_not_a_rotation():
     assert not bool(jaxrot.is_rotation(NAN33))
     assert not bool(jaxrot.is_orthogonal(NAN33))
     assert not bool(jaxrot.euler_is_gimbal_locked(NAN3))
+
+
+# --------------------------------------------------------------------------------------
+# Wrong kind of input: complex, strings, objects name the function and the argument
+# --------------------------------------------------------------------------------------
+
+P = np.random.default_rng(0).normal(size=(5, 3))
+FIT_CASES = [
+    ("kabsch", (P, P)),
+    ("horn", (P, P)),
+    ("umeyama", (P, P)),
+    ("fit_rotation", (P, P)),
+    ("fit_is_degenerate", (P, P)),
+]
+MY_CASES = [
+    ("identify_euler_convention", (M3, V3)),
+    ("to_scipy", (V4,)),
+    ("to_jaxlie", (V4,)),
+]
+# _fitting reads its points with `as_float(x, name)` without `fn=`: the coordinator passes
+# `fn=` there (see the cli helper's report); then these must pass and the marker goes.
+FN_NOT_YET_NAMED = {"kabsch", "horn", "umeyama", "fit_rotation", "fit_is_degenerate"}
+
+KIND_CASES = [
+    pytest.param(
+        name,
+        args,
+        i,
+        id=f"{name}-arg{i}",
+        marks=pytest.mark.xfail(strict=True, reason="fn= not passed in _fitting yet")
+        if name in FN_NOT_YET_NAMED
+        else (),
+    )
+    for name, args, _ in [*CASES, *((n, a, None) for n, a in FIT_CASES + MY_CASES)]
+    for i in range(len(args))
+]
+
+
+@pytest.mark.parametrize("name,args,i", KIND_CASES)
+def test_wrong_kind_of_input_names_function_and_argument(name, args, i):
+    fn = getattr(jaxrot, name)
+    arg_name = list(inspect.signature(fn).parameters)[i]
+    valid = np.asarray(args[i], dtype=np.float64)
+    for bad, what in (
+        (valid + 0j, "complex128"),  # complex
+        (valid.astype(str), str(valid.astype(str).dtype)),  # a string array
+        (None, "None"),
+    ):
+        broken = list(args)
+        broken[i] = bad
+        with pytest.raises(TypeError) as info:
+            fn(*broken)
+        msg = str(info.value)
+        assert msg.startswith(f"{name}: "), f"message does not name the function: {msg!r}"
+        assert f"`{arg_name}`" in msg, f"no argument `{arg_name}`: {msg!r}"
+        assert what in msg, msg
+
+
+def test_as_float_keeps_its_old_signature():
+    from jaxrot._numerics import as_float, common_float, float_input
+
+    # Positional name, no function: the message still names the argument.
+    with pytest.raises(TypeError, match=r"^argument `q` must be real, got dtype complex64$"):
+        as_float(np.zeros(4, np.complex64), "q")
+    with pytest.raises(TypeError, match=r"^quat_norm: argument `q` must be real"):
+        as_float(np.zeros(4, np.complex64), "q", fn="quat_norm")
+    with pytest.raises(TypeError, match=r"^f: argument `b` must be real"):
+        common_float(np.zeros(3), 1j, names=("a", "b"), fn="f")
+    with pytest.raises(ValueError, match=r"^f: argument `x` must be a real array"):
+        float_input("f", "x", [[1.0, 2.0], [3.0]])  # ragged
+    for dt in (jnp.float16, jnp.bfloat16, jnp.float32, jnp.float64):
+        assert as_float(jnp.zeros(3, dt), "x").dtype == dt
+    assert as_float(np.arange(3), "x").dtype == jnp.float64  # ints promote (x64 in tests)
+    assert as_float(np.array([True]), "x").dtype == jnp.float64
+
+
+# --------------------------------------------------------------------------------------
+# Boolean options and tolerances
+# --------------------------------------------------------------------------------------
+
+NOT_BOOLS = ["no", "False", "", 1, 0, 1.0, None, [True], np.array([True, False])]
+
+
+def test_check_flag():
+    from jaxrot._numerics import check_flag
+
+    for ok in (True, False, np.bool_(True), np.bool_(False)):
+        out = check_flag("f", "degrees", ok)
+        assert type(out) is bool and out == bool(ok)
+    for bad in [*NOT_BOOLS, jnp.asarray(True)]:
+        with pytest.raises(TypeError) as info:
+            check_flag("euler_to_matrix", "degrees", bad)
+        msg = str(info.value)
+        assert msg.startswith("euler_to_matrix: option `degrees` must be True or False"), msg
+        assert type(bad).__name__ in msg, msg
+    # A traced value is not a bool either (options steer the trace).
+    with pytest.raises(TypeError, match="must be True or False"):
+        jax.jit(lambda d: check_flag("f", "degrees", d))(True)
+
+
+def test_check_tolerance():
+    from jaxrot._numerics import check_tolerance
+
+    assert check_tolerance("f", "atol", None) is None
+    for ok in (0, 0.0, 1e-300, 1e-3, 5, np.float32(1e-3), np.int64(2), jnp.asarray(1e-3)):
+        out = check_tolerance("f", "atol", ok)
+        assert type(out) is float and out == float(ok)
+    for bad in (-1e-3, -1, -np.inf, np.inf, np.nan, np.float32(np.nan), -1e-300):
+        with pytest.raises(ValueError) as info:
+            check_tolerance("identify_euler_convention", "atol", bad)
+        assert str(info.value).startswith(
+            "identify_euler_convention: argument `atol` must be a finite number >= 0, got "
+        )
+    for bad in ("1e-3", True, np.bool_(False), [1e-3], np.array([1e-3, 2e-3]), 1j):
+        with pytest.raises(TypeError, match=r"^f: argument `atol` must be a real number"):
+            check_tolerance("f", "atol", bad)
+    with pytest.raises(TypeError, match="must be a real number"):
+        check_tolerance("f", "atol", None, optional=False)
+    # Traced tolerances pass through untouched (they cannot be inspected).
+    assert jax.jit(lambda t: check_tolerance("f", "atol", t) * 2)(1.5) == 3.0
+
+
+# Every public function with a boolean option, with valid arguments. The ones not in the
+# cli helper's modules get `check_flag` from the coordinator; until then they are
+# expected failures (strict: once applied, remove them from FLAG_NOT_YET_APPLIED).
+FLAG_CASES = [
+    ("axis_angle_to_matrix", (V3 + 1, 0.5), "degrees"),
+    ("axis_angle_to_quat", (V3 + 1, 0.5), "degrees"),
+    ("quat_to_axis_angle", (V4,), "degrees"),
+    ("matrix_to_axis_angle", (M3,), "degrees"),
+    ("euler_to_matrix", (V3,), "degrees"),
+    ("euler_to_quat", (V3,), "degrees"),
+    ("quat_to_euler", (V4,), "degrees"),
+    ("matrix_to_euler", (M3,), "degrees"),
+    ("euler_variants", (V3,), "degrees"),
+    ("small_angle_matrix", (V3,), "degrees"),
+    ("euler_is_gimbal_locked", (V3,), "degrees"),
+    ("rx", (0.3,), "degrees"),
+    ("ry", (0.3,), "degrees"),
+    ("rz", (0.3,), "degrees"),
+    ("identify_euler_convention", (M3, V3), "degrees"),
+    ("kabsch", (P, P), "center"),
+    ("horn", (P, P), "center"),
+    ("umeyama", (P, P), "with_scale"),
+    ("fit_is_degenerate", (P, P), "center"),
+    ("fit_rotation", (P, P), "with_translation"),
+    ("fit_rotation", (P, P), "with_scale"),
+]
+FLAG_NOT_YET_APPLIED = {name for name, _, _ in FLAG_CASES} - {"identify_euler_convention"}
+
+
+@pytest.mark.parametrize(
+    "name,args,option",
+    [
+        pytest.param(
+            n,
+            a,
+            o,
+            id=f"{n}-{o}",
+            marks=pytest.mark.xfail(strict=True, reason="check_flag not applied yet")
+            if n in FLAG_NOT_YET_APPLIED
+            else (),
+        )
+        for n, a, o in FLAG_CASES
+    ],
+)
+def test_boolean_options_take_only_bools(name, args, option):
+    fn = getattr(jaxrot, name)
+    assert option in inspect.signature(fn).parameters
+    fn(*args, **{option: np.bool_(True)})  # NumPy bools are fine
+    for bad in ("no", 1, None):
+        with pytest.raises(TypeError) as info:
+            fn(*args, **{option: bad})
+        msg = str(info.value)
+        assert name in msg and f"`{option}`" in msg, msg
