@@ -2,60 +2,90 @@
 
 XLA:CPU calls a scalar libm routine for `sin`, `cos` and `atan2` (4-13 ns an element,
 against 0.4 ns for a multiply), so `jaxrot._numerics` evaluates them as polynomials that
-XLA vectorises. This script computes those polynomials: a weighted least-squares fit on
-Chebyshev nodes, in 60-digit decimal arithmetic, of
+XLA vectorises. This script computes those polynomials, in 50-digit decimal arithmetic:
 
-    sin(r)  = r + r^3 S(r^2)            |r| <= pi/4
-    cos(r)  = 1 - r^2/2 + r^4 C(r^2)    |r| <= pi/4
-    atan(t) = t + t^3 A(t^2)            |t| <= tan(pi/8)
+    sin(r)  = r + r^3 S(r^2)            |r| <= R = (pi/4)(1 + 2^-8)
+    cos(r)  = 1 - r^2/2 + r^4 C(r^2)    |r| <= R
+    atan(t) = t + t^3 A(t^2)            |t| <= T = tan(pi/8)(1 + 2^-8)
 
-weighted so that the error is relative to the function's value. It prints the
-coefficients and the largest approximation error relative to one ulp of each dtype.
-Run it with `python tools/fit_polynomials.py`; it needs only the standard library.
+each the minimax (Remez exchange, Remez 1934) approximation of the function's *relative*
+error on a grid of 1200 points of u = r^2 (t^2). The margin 2^-8 covers reduced arguments
+that land just outside pi/4 (tan(pi/8)) after rounding. It prints the coefficients and
+the largest approximation error relative to one ulp of each dtype (excluding the rounding
+of the evaluation, which tests/test_numerics.py measures). Run it with
+`python tools/fit_polynomials.py`; it needs only the standard library.
 """
 
 from __future__ import annotations
 
 from decimal import Decimal, getcontext
 
-getcontext().prec = 60
+getcontext().prec = 50
 D = Decimal
 PI = D("3.14159265358979323846264338327950288419716939937510582097494")
+MARGIN = 1 + D(2) ** -8
+TINY = D(10) ** -48
 
 
-def sin_d(x):
-    term, total, n = x, x, 1
-    while abs(term) > D(10) ** -58:
-        term = -term * x * x / ((2 * n) * (2 * n + 1))
-        total += term
+def _series(u, term):
+    """sum_{n >= 0} term(n) u^n, summed until the terms drop below 1e-48."""
+    total, power, n = D(0), D(1), 0
+    while True:
+        t = term(n) * power
+        total += t
+        if n > 2 and abs(t) < TINY:
+            return total
+        power *= u
         n += 1
-    return total
 
 
-def cos_d(x):
-    term, total, n = D(1), D(1), 1
-    while abs(term) > D(10) ** -58:
-        term = -term * x * x / ((2 * n - 1) * (2 * n))
-        total += term
-        n += 1
-    return total
+def _factorial(n):
+    out = 1
+    for k in range(2, n + 1):
+        out *= k
+    return D(out)
 
 
-def atan_d(x):
-    # |x| <= 0.42: the series converges geometrically.
-    term, total, n = x, x, 1
-    while abs(term) > D(10) ** -58:
-        term = -term * x * x
-        total += term / (2 * n + 1)
-        n += 1
-    return total
+def _sqrt(u):
+    return u.sqrt()
 
 
-def cos_pi(k, n):
-    return cos_d(PI * k / n)
+# Targets as power series in u, so that nothing cancels near u = 0:
+#   S(u) = (sin r - r)/r^3 = sum_{n>=0} (-1)^(n+1) u^n / (2n+3)!
+#   C(u) = (cos r - 1 + r^2/2)/r^4 = sum_{n>=0} (-1)^n u^n / (2n+4)!
+#   A(u) = (atan t - t)/t^3 = sum_{n>=0} (-1)^(n+1) u^n / (2n+3)
+# and the weights that turn the error of the polynomial into the relative error of the
+# function: sin: u / (sin r / r), cos: u^2 / cos r, atan: u / (atan t / t).
+def _sin_target(u):
+    return _series(u, lambda n: (-1) ** (n + 1) / _factorial(2 * n + 3))
+
+
+def _sin_weight(u):
+    return u / _series(u, lambda n: (-1) ** n / _factorial(2 * n + 1))
+
+
+def _cos_target(u):
+    return _series(u, lambda n: (-1) ** n / _factorial(2 * n + 4))
+
+
+def _cos_weight(u):
+    return u * u / _series(u, lambda n: (-1) ** n / _factorial(2 * n))
+
+
+def _atan_target(u):
+    return _series(u, lambda n: D((-1) ** (n + 1)) / (2 * n + 3))
+
+
+def _atan_weight(u):
+    return u / _series(u, lambda n: D((-1) ** n) / (2 * n + 1))
+
+
+def _cos_pi(k, n):
+    return _series(-((PI * k / n) ** 2), lambda j: 1 / _factorial(2 * j))
 
 
 def solve(a, b):
+    """Gaussian elimination with partial pivoting."""
     n = len(b)
     m = [row[:] + [bb] for row, bb in zip(a, b, strict=True)]
     for i in range(n):
@@ -68,36 +98,6 @@ def solve(a, b):
     return [m[i][n] / m[i][i] for i in range(n)]
 
 
-def fit(target, weight, umax, degree, nodes=400):
-    """Least squares for sum_j c_j u^j ~ target(u), with weights weight(u), u in (0, umax]."""
-    us = [umax * (1 + cos_pi(2 * k + 1, 2 * nodes)) / 2 for k in range(nodes)]
-    rows = [[u**j for j in range(degree + 1)] for u in us]
-    ws = [weight(u) ** 2 for u in us]
-    ata = [
-        [sum(w * r[i] * r[j] for w, r in zip(ws, rows, strict=True)) for j in range(degree + 1)]
-        for i in range(degree + 1)
-    ]
-    atb = [
-        sum(w * r[i] * target(u) for w, r, u in zip(ws, rows, us, strict=True))
-        for i in range(degree + 1)
-    ]
-    return solve(ata, atb)
-
-
-def sqrt_d(u):
-    return u.sqrt()
-
-
-def max_rel_error(coef, fn, approx, umax, samples=2000):
-    worst = D(0)
-    for k in range(1, samples + 1):
-        r = sqrt_d(umax * k / samples)
-        exact = fn(r)
-        err = abs(approx(coef, r) - exact) / abs(exact)
-        worst = max(worst, err)
-    return worst
-
-
 def poly(coef, u):
     acc = D(0)
     for c in reversed(coef):
@@ -105,53 +105,74 @@ def poly(coef, u):
     return acc
 
 
+def remez(target, weight, umax, degree, points=1200, iterations=30):
+    """Minimax polynomial P of `degree` for max |weight(u) (P(u) - target(u))| on a grid
+    of `points` Chebyshev-distributed u in (0, umax]. Returns (coefficients, max error)."""
+    grid = [umax * (1 - _cos_pi(k, points)) / 2 for k in range(1, points + 1)]
+    g = [target(u) for u in grid]
+    w = [weight(u) for u in grid]
+    m = degree + 2
+    ref = [round(i * (points - 1) / (m - 1)) for i in range(m)]
+    coef, worst = None, None
+    for _ in range(iterations):
+        rows = [
+            [grid[i] ** j for j in range(degree + 1)] + [D((-1) ** s) / w[i]]
+            for s, i in enumerate(ref)
+        ]
+        sol = solve(rows, [g[i] for i in ref])
+        coef, level = sol[:-1], abs(sol[-1])
+        err = [wi * (poly(coef, u) - gi) for u, gi, wi in zip(grid, g, w, strict=True)]
+        worst = max(abs(e) for e in err)
+        if worst <= level * (1 + D(10) ** -9):
+            break
+        # New reference: the largest |err| in each run of one sign, then the m largest
+        # consecutive alternating extrema.
+        runs, start = [], 0
+        for i in range(1, points + 1):
+            if i == points or (err[i] >= 0) != (err[start] >= 0):
+                runs.append(max(range(start, i), key=lambda j: abs(err[j])))
+                start = i
+        while len(runs) > m:
+            # Drop the smaller end, which keeps the alternation.
+            if abs(err[runs[0]]) < abs(err[runs[-1]]):
+                runs.pop(0)
+            else:
+                runs.pop()
+        if len(runs) < m:
+            break
+        ref = runs
+    return coef, worst
+
+
 DEGREES = {
     "float32": {"sin": 2, "cos": 2, "atan": 4},
-    "float64": {"sin": 5, "cos": 5, "atan": 9},
+    "float64": {"sin": 5, "cos": 5, "atan": 10},
 }
 
 
-def _odd(fn, umax):
-    """The spec of fn(r) = r + r^3 P(r^2) for an odd fn on |r| <= sqrt(umax)."""
-    return (
-        lambda u: (fn(sqrt_d(u)) - sqrt_d(u)) / (u * sqrt_d(u)),
-        lambda u: u,
-        umax,
-        fn,
-        lambda c, r: r + r**3 * poly(c, r * r),
-    )
-
-
 def fit_all():
-    """`{dtype: {name: (coefficients, max error in half-ulps)}}` for every polynomial."""
-    quarter = (PI / 4) ** 2
-    t8 = (sqrt_d(D(2)) - 1) ** 2  # tan(pi/8)^2
+    """`{dtype: {name: (coefficients, max relative error in ulps)}}` for every polynomial."""
+    rmax = (PI / 4 * MARGIN) ** 2
+    tmax = ((_sqrt(D(2)) - 1) * MARGIN) ** 2  # tan(pi/8) = sqrt(2) - 1
     specs = {
-        "sin": _odd(sin_d, quarter),
-        "cos": (
-            lambda u: (cos_d(sqrt_d(u)) - 1 + u / 2) / (u * u),
-            lambda u: u * u,
-            quarter,
-            cos_d,
-            lambda c, r: 1 - r * r / 2 + r**4 * poly(c, r * r),
-        ),
-        "atan": _odd(atan_d, t8),
+        "sin": (_sin_target, _sin_weight, rmax),
+        "cos": (_cos_target, _cos_weight, rmax),
+        "atan": (_atan_target, _atan_weight, tmax),
     }
-    half_ulp = {"float32": D(2) ** -24, "float64": D(2) ** -53}
+    ulp = {"float32": D(2) ** -23, "float64": D(2) ** -52}
     out = {}
     for dtype, degs in DEGREES.items():
         out[dtype] = {}
-        for name, (target, weight, umax, fn, approx) in specs.items():
-            coef = fit(target, weight, umax, degs[name])
-            err = max_rel_error(coef, fn, approx, umax)
-            out[dtype][name] = (tuple(float(c) for c in coef), float(err / half_ulp[dtype]))
+        for name, (target, weight, umax) in specs.items():
+            coef, err = remez(target, weight, umax, degs[name])
+            out[dtype][name] = (tuple(float(c) for c in coef), float(err / ulp[dtype]))
     return out
 
 
 def main():
     for dtype, fits in fit_all().items():
         for name, (coef, err) in fits.items():
-            print(f"{dtype} {name} degree {len(coef) - 1}: max error {err:.3f} half-ulp")
+            print(f"{dtype} {name} degree {len(coef) - 1}: max relative error {err:.3g} ulp")
             print("    (" + ", ".join(repr(c) for c in coef) + ")")
 
 

@@ -11,6 +11,7 @@ where it is not selected: `jnp.where(c, f(jnp.where(c, x, safe)), g(x))`.
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 import jax
@@ -131,82 +132,143 @@ def taylor_threshold(dtype) -> float:
 # XLA:CPU evaluates `sin`, `cos` and `atan2` with a scalar call per element (4-13 ns,
 # against 0.4 ns for a multiply; see benchmarks/RESULTS.md), which made them the cost of
 # every conversion that uses them. Written as polynomials of adds, multiplies and
-# selects they vectorise and fuse with their neighbours. Coefficients: least-squares fits
-# on Chebyshev nodes by tools/fit_polynomials.py (approximation error under 0.35 half-ulp);
-# measured error against NumPy is in tests/test_numerics.py (at most 2 ulp).
-
-_PI_DIGITS = "3.14159265358979323846264338327950288419716939937510582097494459230781640628620899"
+# selects they vectorise and fuse with their neighbours. On other platforms the native
+# functions are fast and these ops memory-bound, so `lax.platform_dependent` keeps
+# `jnp.sin`/`jnp.cos`/`jnp.arctan2` there. Coefficients: minimax (Remez) fits of the
+# relative error by tools/fit_polynomials.py; measured errors in tests/test_numerics.py.
+#
+# Every step is written so that XLA's contraction of a multiply and an add into an FMA
+# (which XLA:CPU does) cannot change it: products that must be exact are exact by the
+# number of bits of their factors, and error terms come from additions only.
 
 _POLY = {
-    # sin r = r + r^3 S(r^2), cos r = 1 - r^2/2 + r^4 C(r^2) on |r| <= pi/4,
-    # atan t = t + t^3 A(t^2) on |t| <= tan(pi/8).
+    # sin r = r + r^3 S(r^2), cos r = 1 - r^2/2 + r^4 C(r^2) on |r| <= pi/4 (1 + 2^-8),
+    # atan t = t + t^3 A(t^2) on |t| <= tan(pi/8) (1 + 2^-8).
     np.dtype(np.float32): {
-        "sin": (-0.1666665467846207, 0.008332165757588515, -0.00019515952804974128),
-        "cos": (0.041666646236693014, -0.0013887341486531633, 2.4435851735571577e-05),
+        "sin": (-0.166666543225927, 0.008332142289435728, -0.00019512735291124097),
+        "cos": (0.04166664517729543, -0.001388729119256817, 2.443024633613214e-05),
         "atan": (
-            -0.3333331457963144,
-            0.19998442085465307,
-            -0.14243064163698085,
-            0.10590773287375513,
-            -0.060713041107171635,
+            -0.33333314528342506,
+            0.19998427975107894,
+            -0.1424265957691495,
+            0.105870135266347,
+            -0.06060207064334426,
         ),
     },
     np.dtype(np.float64): {
         "sin": (
             -0.1666666666666663,
-            0.008333333333322219,
-            -0.00019841269829682216,
-            2.7557313655329285e-06,
-            -2.5050753161004457e-08,
-            1.5896542207786722e-10,
+            0.00833333333332167,
+            -0.00019841269829218378,
+            2.7557313488515954e-06,
+            -2.5050726360905475e-08,
+            1.5894957154309052e-10,
         ),
         "cos": (
-            0.041666666666666595,
-            -0.001388888888887362,
-            2.4801587289206567e-05,
-            -2.7557314281167143e-07,
-            2.0875714493184434e-09,
-            -1.135923037716418e-11,
+            0.04166666666666659,
+            -0.0013888888888872418,
+            2.4801587288443105e-05,
+            -2.7557314058582353e-07,
+            2.08756840892497e-09,
+            -1.1357652197151882e-11,
         ),
         "atan": (
-            -0.3333333333333001,
-            0.19999999999062132,
-            -0.14285714193373011,
-            0.11111106585838057,
-            -0.0909078100448785,
-            0.07690050350453657,
-            -0.06640978676645641,
-            0.05691851840917154,
-            -0.04357253738852811,
-            0.02123880364848641,
+            -0.33333333333333187,
+            0.199999999999498,
+            -0.1428571427980322,
+            0.11111110763298723,
+            -0.09090897165649978,
+            0.0769204948894555,
+            -0.06662980139557907,
+            0.058469745175425365,
+            -0.05035128204060164,
+            0.037957167489170954,
+            -0.017788302238256504,
         ),
     },
 }
 
 
-def _split(value: Fraction, bits: int, pieces: int, dtype) -> tuple[float, ...]:
-    """Cody & Waite (1980) range-reduction constants: `pieces` numbers of `bits`
-    significant bits each, then one full-precision number, summing to `value`."""
-    out = []
-    rest = value
-    for _ in range(pieces):
-        if rest == 0:
-            break
-        exponent = rest.numerator.bit_length() - rest.denominator.bit_length()
-        scale = Fraction(2) ** (bits - 1 - exponent)
-        head = Fraction(round(rest * scale)) / scale
-        out.append(float(head))
-        rest -= head
-    out.append(float(dtype.type(float(rest))))
-    return tuple(out)
+def _pi_fixed(bits: int) -> int:
+    """floor(pi 2^bits) (to within a unit), by Machin's formula (1706) in integers."""
+    one = 1 << (bits + 32)
+
+    def atan_inv(n):
+        total, power, j = 0, one // n, 0
+        while power:
+            total += -(power // (2 * j + 1)) if j & 1 else power // (2 * j + 1)
+            power //= n * n
+            j += 1
+        return total
+
+    return (16 * atan_inv(5) - 4 * atan_inv(239)) >> 32
 
 
-# k * c exact for |k| < 2^K and c of (mantissa - K) bits: K = 16 for float32, 26 for
-# float64. Beyond |x| = 2^(K-1) pi/2 the library's scalar routine takes over (see sincos).
-_REDUCTION_BITS = {np.dtype(np.float32): (16, 8, 4), np.dtype(np.float64): (26, 27, 3)}
-_HALF_PI = Fraction(_PI_DIGITS.replace(".", "")) / (2 * 10 ** (len(_PI_DIGITS) - 2))
-_HALF_PI_PIECES = {
-    dt: _split(_HALF_PI, bits, pieces, dt) for dt, (_, bits, pieces) in _REDUCTION_BITS.items()
+_PI_BITS = 1400
+_PI_INT = _pi_fixed(_PI_BITS)
+_HALF_PI = Fraction(_PI_INT, 2 ** (_PI_BITS + 1))
+_TWO_OVER_PI_INT = (1 << (2 * _PI_BITS + 1)) // _PI_INT  # floor(2/pi 2^_PI_BITS)
+
+
+class _Trig:
+    """Per-dtype constants of the reductions.
+
+    Cody & Waite (1980): x - k pi/2 with pi/2 split into `cw_exact` pieces of
+    `cw_bits` bits (so that k c is exact for |k| < 2^cw_k) and a last full-precision
+    piece; valid for |x| <= `bound`. The first `cw_plain` subtractions are exact
+    because the pieces' ulps are no finer than x's; the others carry their rounding
+    error (TwoSum), so that r comes out as hi + lo to about 2^-(2 p) relative.
+
+    Payne & Hanek (1983) for larger |x|: the bits of 2/pi that matter for x's exponent,
+    multiplied by x's integer significand in `limb`-bit pieces, give x 2/pi mod 4 in
+    fixed point. The worst cases of |x 2/pi - k| over all finite inputs are 2^-29.9
+    (float32, x = 16367173 2^72, found by an exhaustive search) and 2^-61.5 (float64,
+    x = 6381956970095103 2^797, Muller, "Elementary Functions", 2016, table 11.1); the
+    six-limb window keeps >= 38 (float32) and >= 75 (float64) bits beyond them.
+    """
+
+    def __init__(self, dtype, uint, limb, cw_k, cw_bits, cw_exact, cw_plain, atan_up, atan_down):
+        fi = np.finfo(dtype)
+        self.dtype, self.uint, self.limb = np.dtype(dtype), uint, limb
+        self.mant = fi.nmant + 1
+        self.bias = fi.maxexp - 1 + fi.nmant  # x = m 2^(E - bias), m the integer significand
+        self.emax = 2 * (fi.maxexp - 1)  # the largest finite biased exponent
+        self.bound = float(2.0 ** (cw_k - 1) * (np.pi / 2))
+        self.cw_plain = cw_plain
+        self.atan_up, self.atan_down = atan_up, atan_down  # the exponents of `_rescale`
+        self.pieces = self._split(cw_bits, cw_exact)
+        self.words = 6  # limbs in the window of 2/pi
+        self.pad = 2 * limb  # zero limbs above 2/pi's binary point
+        self.table = self._table()
+        w2 = 2 * limb
+        self.half_pi_word = int(_HALF_PI * 2 ** (w2 - 1))  # floor(pi/2 2^(2 limb - 1))
+
+    def _split(self, bits, pieces):
+        # Piece i holds the bits of pi/2 (in [1, 2)) of weights 2^-(i bits) .. 2^-((i + 1)
+        # bits - 1): at most `bits` bits on a fixed grid, which the exactness of the plain
+        # subtractions relies on.
+        out, head = [], Fraction(0)
+        for i in range(1, pieces + 1):
+            scale = 2 ** (i * bits - 1)
+            nxt = Fraction(math.floor(_HALF_PI * scale), scale)
+            out.append(float(nxt - head))
+            head = nxt
+        out.append(float(self.dtype.type(float(_HALF_PI - head))))
+        return tuple(out)
+
+    def _table(self):
+        limb, pad = self.limb, self.pad
+        # The window of the largest exponent ends at bit emax - bias + pad - 2 + 7 limb.
+        nbits = self.emax - self.bias + pad + (self.words + 2) * limb
+        nlimbs = -(-nbits // limb)
+        v = _TWO_OVER_PI_INT >> (_PI_BITS - (nlimbs * limb - pad))
+        mask = (1 << limb) - 1
+        return np.array([(v >> (limb * (nlimbs - 1 - i))) & mask for i in range(nlimbs)], self.uint)
+
+
+_TRIG = {
+    np.dtype(np.float32): _Trig(np.float32, np.uint32, 16, 16, 8, 6, 3, 64, 32),
+    np.dtype(np.float64): _Trig(np.float64, np.uint64, 32, 26, 27, 4, 2, 600, 256),
 }
 
 
@@ -217,42 +279,189 @@ def _horner(coefficients, u):
     return acc
 
 
-def _poly_sincos(x):
-    dt = x.dtype
+def _two_sum(a, b):
+    """s + e = a + b exactly (Knuth's TwoSum: additions only)."""
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _fast_two_sum(a, b):
+    """s + e = a + b exactly, for |a| >= |b| (Dekker 1971)."""
+    s = a + b
+    return s, b - (s - a)
+
+
+def _halves(a):
+    """a = hi + lo with hi the top half of a's significand, by masking its bits (an
+    arithmetic split would be at the mercy of FMA contraction)."""
+    t = _TRIG[a.dtype]
+    keep = ~np.array((1 << (t.mant - t.mant // 2)) - 1, t.uint)
+    hi = lax.bitcast_convert_type(lax.bitcast_convert_type(a, t.uint) & keep, a.dtype)
+    return hi, a - hi
+
+
+def _two_prod(a, b):
+    """p + e = a b to about 2^-2p relative (Dekker 1971; partial products exact)."""
+    p = a * b
+    ah, al = _halves(a)
+    bh, bl = _halves(b)
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+def _pow2(n, dtype):
+    """2^n for an integer array n in the normal range, built from its bits."""
+    t = _TRIG[dtype]
+    biased = (n + (t.bias - t.mant + 1)).astype(t.uint)
+    return lax.bitcast_convert_type(biased << t.uint(t.mant - 1), dtype)
+
+
+def _reduce_cw(x):
+    """k, r_hi, r_lo with x = k pi/2 + r_hi + r_lo and |r| <~ pi/4, for |x| <= bound."""
+    t = _TRIG[x.dtype]
     k = jnp.round(x * (2.0 / np.pi))
     r = x
-    for c in _HALF_PI_PIECES[dt]:
+    pieces = t.pieces
+    for c in pieces[: t.cw_plain]:
         r = r - k * c
-    r2 = r * r
-    s = r + r * r2 * _horner(_POLY[dt]["sin"], r2)
-    c = 1.0 - 0.5 * r2 + r2 * r2 * _horner(_POLY[dt]["cos"], r2)
+    lo = jnp.zeros_like(x)
+    for c in pieces[t.cw_plain : -1]:
+        r, e = _two_sum(r, -(k * c))
+        lo = lo + e
+    lo = lo - k * pieces[-1]
+    r, lo = _fast_two_sum(r, lo)
+    return k.astype(jnp.int32), r, lo
+
+
+def _reduce_ph(x):
+    """k, r_hi, r_lo as `_reduce_cw`, for every finite x (Payne & Hanek 1983)."""
+    t = _TRIG[x.dtype]
+    u, limb, words = t.uint, t.limb, t.words
+    mask = u((1 << limb) - 1)
+    ax = jnp.abs(x)
+    bits = lax.bitcast_convert_type(ax, u)
+    # |x| = m 2^e. Exponents below pi/4's are clamped: the identity r = x serves them.
+    e_min = -t.mant - 1
+    e = jnp.clip((bits >> u(t.mant - 1)).astype(jnp.int32) - t.bias, e_min, t.emax - t.bias)
+    m = (bits & u((1 << (t.mant - 1)) - 1)) | u(1 << (t.mant - 1))
+    # The window: bits e-1 ... e-2+6 limb of 2/pi (bit j has weight 2^-j), so that
+    # m window mod 2^(6 limb) is x 2/pi mod 4 in units of 2^-(6 limb - 2).
+    start = e + (t.pad - 2)
+    q = start // limb
+    sh = (start % limb).astype(u)
+    table = jnp.asarray(t.table)
+    g = [jnp.take(table, q + i, mode="clip") for i in range(words + 1)]
+    w = [((g[i] << sh) & mask) | (g[i + 1] >> (u(limb) - sh)) for i in range(words)][::-1]
+    mw = [m & mask, m >> u(limb)]
+    cols = [u(0)] * (words + 1)
+    for a in range(2):
+        for b in range(words - a):
+            p = mw[a] * w[b]
+            cols[a + b] = cols[a + b] + (p & mask)
+            cols[a + b + 1] = cols[a + b + 1] + (p >> u(limb))
+    z, carry = [], u(0)
+    for i in range(words):
+        v = cols[i] + carry
+        z.append(v & mask)
+        carry = v >> u(limb)
+    z = z[::-1]  # most significant first; its top two bits are the quadrant
+    # Round to the nearest quadrant: add a half, then f = fraction - 1/2 in [-1/2, 1/2).
+    top = (z[0] + u(1 << (limb - 3))) & mask
+    k = (top >> u(limb - 2)).astype(jnp.int32)
+    frac_mask = u((1 << (limb - 2)) - 1)
+    neg = (top & u(1 << (limb - 3))) == 0
+    flip = jnp.where(neg, mask, u(0))  # |f| = ~(f) for f < 0, to 1 unit in 2^-(6 limb - 2)
+    limbs = [((top ^ u(1 << (limb - 3))) ^ flip) & frac_mask] + [zi ^ flip for zi in z[1:]]
+    # Normalise: the leading 1 of |f| is within its first two words of 2 limbs.
+    w2 = 2 * limb
+    word = [(limbs[2 * i] << u(limb)) | limbs[2 * i + 1] for i in range(words // 2)]
+    first = word[0] != 0
+    a = jnp.where(first, word[0], word[1])
+    b = jnp.where(first, word[1], word[2])
+    n = lax.clz(a).astype(jnp.int32)
+    top_word = (a << n.astype(u)) | (b >> (u(w2) - n.astype(u)))
+    shift = n + jnp.where(first, 0, w2)
+    # |r| = |f| pi/2 = top_word P 2^(2 - shift - 2 w2 + 1), P = floor(pi/2 2^(w2 - 1)).
+    big_p = t.half_pi_word
+    p1, p0 = u(big_p >> limb), u(big_p & ((1 << limb) - 1))
+    a1, a0 = top_word >> u(limb), top_word & mask
+    a0p0, a1p0, a0p1 = a0 * p0, a1 * p0, a0 * p1
+    mid = (a0p0 >> u(limb)) + (a1p0 & mask) + (a0p1 & mask)
+    hi = a1 * p1 + (a1p0 >> u(limb)) + (a0p1 >> u(limb)) + (mid >> u(limb))
+    lo = ((mid & mask) << u(limb)) | (a0p0 & mask)
+    d = w2 - t.mant
+    r_hi = (hi >> u(d)).astype(x.dtype)
+    r_lo = (((hi & u((1 << d) - 1)) << u(t.mant - d)) | (lo >> u(w2 - t.mant + d))).astype(x.dtype)
+    scale = d - w2 + 3 - shift
+    r_hi, r_lo = _fast_two_sum(r_hi * _pow2(scale, x.dtype), r_lo * _pow2(scale - t.mant, x.dtype))
+    small = ax <= np.pi / 4
+    r_hi = jnp.where(small, ax, jnp.where(neg, -r_hi, r_hi))
+    r_lo = jnp.where(small, 0.0, jnp.where(neg, -r_lo, r_lo))
+    k = jnp.where(small, 0, k)
+    # sin(-x) = -sin x: the quadrant and the remainder change sign.
+    negx = jnp.signbit(x)
+    return jnp.where(negx, -k, k), jnp.where(negx, -r_hi, r_hi), jnp.where(negx, -r_lo, r_lo)
+
+
+def _sincos_from(x, reduce):
+    dt = x.dtype
+    k, rh, rl = reduce(x)
+    r2, r2_err = _two_prod(rh, rh)
+    # sin(rh + rl) = sin rh + rl cos rh; cos(rh + rl) = cos rh - rl sin rh.
+    s = rh + (rh * r2 * _horner(_POLY[dt]["sin"], r2) + rl * (1.0 - 0.5 * r2))
+    # 1 - r^2/2 as w plus its exact rounding error (Kahan's trick in fdlibm's kernel_cos),
+    # with r^2's own rounding error.
+    hz = 0.5 * r2
+    w = 1.0 - hz
+    c = w + (
+        (((1.0 - w) - hz) - 0.5 * r2_err) + (r2 * r2 * _horner(_POLY[dt]["cos"], r2) - rh * rl)
+    )
     # The quadrant k mod 4 decides which of +-s, +-c is sin x and which is cos x.
-    q = k.astype(jnp.int32) & 3
+    q = k & 3
     odd = (q & 1) == 1
     sin_x = jnp.where(odd, c, s)
     cos_x = jnp.where(odd, s, c)
-    # sin(-0) = -0, which the reduction loses (-0 - 0 k = +0).
-    sin_x = jnp.where(x == 0, x, sin_x)
+    finite = jnp.isfinite(x)
+    sin_x = jnp.where(finite, sin_x, np.nan)
+    cos_x = jnp.where(finite, cos_x, np.nan)
+    # sin x rounds to x below 2^-(p/2): this keeps -0 and subnormals (which XLA:CPU's
+    # arithmetic flushes to zero) exactly.
+    tiny = jnp.abs(x) < 2.0 ** -(_TRIG[dt].mant // 2)
+    sin_x = jnp.where(tiny, x, sin_x)
     # The signs as divisions by +-1 (exact): XLA counts a division as expensive, so the
     # results are stored once rather than recomputed inside each consumer's loop.
-    sin_x = sin_x / jnp.where(q >= 2, -1.0, 1.0)
-    cos_x = cos_x / jnp.where((q == 1) | (q == 2), -1.0, 1.0)
+    sin_x = sin_x / jnp.where((q >= 2) & ~tiny, -1.0, 1.0).astype(dt)
+    cos_x = cos_x / jnp.where((q == 1) | (q == 2), -1.0, 1.0).astype(dt)
     return sin_x, cos_x
 
 
-def _libm_sincos(x):
+@jax.custom_batching.custom_vmap
+def _sincos_cpu(x):
+    # One element beyond the Cody-Waite bound sends the array to the Payne-Hanek path
+    # (exact for all x, four times the work). NaN compares False and stays on the fast
+    # path, which returns NaN for it.
+    big = jnp.any(jnp.abs(x) > _TRIG[x.dtype].bound)
+    return lax.cond(
+        big, lambda x: _sincos_from(x, _reduce_ph), lambda x: _sincos_from(x, _reduce_cw), x
+    )
+
+
+@_sincos_cpu.def_vmap
+def _sincos_cpu_vmap(axis_size, in_batched, x):
+    # Element-wise, so the batched function is the function itself: the cond's predicate
+    # stays one scalar for the whole batch instead of becoming a select of both paths.
+    return _sincos_cpu(x), (in_batched[0], in_batched[0])
+
+
+def _sincos_native(x):
     return jnp.sin(x), jnp.cos(x)
 
 
 @jax.custom_jvp
 def _sincos(x):
-    dt = x.dtype
-    if dt not in _POLY:
-        return _libm_sincos(x)
-    bound = 2.0 ** (_REDUCTION_BITS[dt][0] - 1) * (np.pi / 2)
-    # NaN compares False, so it stays on the fast path and comes out NaN.
-    fits = ~jnp.any(jnp.abs(x) > bound)
-    return lax.cond(fits, _poly_sincos, _libm_sincos, x)
+    if x.dtype not in _POLY:
+        return _sincos_native(x)
+    return lax.platform_dependent(x, cpu=_sincos_cpu, default=_sincos_native)
 
 
 @_sincos.defjvp
@@ -267,13 +476,19 @@ def _sincos_jvp(primals, tangents):
 # float comes before the custom JVP, which so never sees an integer's float0 tangent.
 @jax.jit
 def sincos(x):
-    """`(sin x, cos x)`, vectorised; values within 2 ulp of NumPy's.
+    """`(sin x, cos x)`, vectorised.
 
-    Where |x| <= 2^15 pi/2 (float32) or 2^25 pi/2 (float64), an exact Cody-Waite reduction
-    and a polynomial. One larger element sends the whole array to `jnp.sin`/`jnp.cos` (a
-    `lax.cond` on the array, so under `vmap` both run). Other dtypes always use
-    `jnp.sin`/`jnp.cos`. Signed zeros are kept (sin(-0) = -0); XLA:CPU flushes subnormal
-    arguments to zero, so their sine is a zero of the same sign.
+    Within 0.8 ulp of the exact values for every finite float32 and float64 `x` (measured
+    against mpmath in tests/test_numerics.py on random, hard and extreme arguments: at
+    most 0.76 ulp in float32 and 0.78 ulp in float64 on 10^6 samples), with the same
+    relative accuracy near the zeros of sin and cos.
+
+    On CPU: for |x| <= 2^15 pi/2 (float32) or 2^25 pi/2 (float64), a Cody-Waite reduction
+    and minimax polynomials; one larger element sends the array to an exact Payne-Hanek
+    reduction (a `lax.cond` on the array; under `vmap` it stays one branch for the whole
+    batch). Other platforms, and other dtypes, use `jnp.sin`/`jnp.cos`. Signed zeros and
+    subnormal arguments are kept (sin(-0) = -0); sin(+-inf) and sin(NaN) are NaN. The
+    derivatives are `cos x` and `-sin x`.
     """
     return _sincos(as_float(x))
 
@@ -286,39 +501,79 @@ def cos(x):
     return sincos(x)[1]
 
 
+def _rescale(ax, ay):
+    """(ax, ay) 2^s for one s per element: large where both are small, negative where
+    the larger is huge, else 0.
+
+    XLA:CPU treats subnormal operands as zero (and flushes subnormal results), which
+    made atan2(1e-310, 0) = 0; and num + den overflows near the largest float. Scaling
+    both by the same power of two is exact (a subnormal through its integer significand)
+    and keeps their ratio. Whatever stays subnormal after it belongs to a ratio below the
+    smallest normal number, which is flushed to zero in any case.
+    """
+    t = _TRIG[ax.dtype]
+    up, down = t.atan_up, t.atan_down
+    big = jnp.maximum(ax, ay)
+    # A subnormal compares as zero: still small.
+    small = big < 2.0 ** (up // 2)
+    huge = big >= 2.0 ** (2 * down)
+
+    def scale(a):
+        bits = lax.bitcast_convert_type(a, t.uint)
+        sub = (bits >> t.uint(t.mant - 1)) == 0
+        significand = (bits & t.uint((1 << (t.mant - 1)) - 1)).astype(a.dtype)
+        scaled_up = jnp.where(sub, significand * 2.0 ** (up + 1 - t.bias), a * 2.0**up)
+        return jnp.where(small, scaled_up, jnp.where(huge, a * 2.0**-down, a))
+
+    return scale(ax), scale(ay)
+
+
 def _poly_atan2(y, x):
     dt = x.dtype
-    ax, ay = jnp.abs(x), jnp.abs(y)
+    ax, ay = _rescale(jnp.abs(x), jnp.abs(y))
     swap = ay > ax
     num = jnp.where(swap, ax, ay)
     den = jnp.where(swap, ay, ax)
     # 0/0 (both zero) and inf/inf (both infinite) are the two ratios IEEE leaves open.
-    # den == 0 means num is 0 or NaN; `num * 0` keeps the NaN.
-    t = jnp.where(den == 0, num * 0.0, num / jnp.where(den == 0, 1.0, den))
-    t = jnp.where(jnp.isinf(ax) & jnp.isinf(ay), 1.0, t)
-    # atan t = pi/4 + atan((t - 1)/(t + 1)) brings t in [0, 1] to |u| <= tan(pi/8).
-    big = t > 0.41421356237309503
-    u = jnp.where(big, (t - 1.0) / (t + 1.0), t)
+    ok = (den > 0) & (den < np.inf)
+    both_inf = jnp.isinf(ax) & jnp.isinf(ay)
+    num_s = jnp.where(ok, num, 0.0)
+    den_s = jnp.where(ok, den, 1.0)
+    # atan t = pi/4 + atan((t - 1)/(t + 1)) brings t = num/den in [0, 1] to
+    # |u| <= tan(pi/8); u as a hi + lo pair from exact residuals (Dekker 1971).
+    big = num_s > 0.41421356237309503 * den_s
+    n_hi, n_lo = _two_sum(num_s, jnp.where(big, -den_s, 0.0))
+    d_hi, d_lo = _two_sum(jnp.where(big, num_s, 0.0), den_s)
+    # Each division feeds one select: XLA would store a division with several users
+    # in its own loop (it counts divisions as expensive), splitting the fusion.
+    # NaN stays NaN, den == 0 means num == 0 (or NaN: `num * 0` keeps it), inf/inf is 1.
+    bad = jnp.where(den == 0, num * 0.0, num / jnp.where(den == 0, 1.0, den))
+    u = jnp.where(ok, n_hi / d_hi, jnp.where(both_inf, 0.0, bad))
+    p, p_err = _two_prod(u, d_hi)
+    u_lo = jnp.where(ok, (((n_hi - p) - p_err) + n_lo - u * d_lo) / d_hi, 0.0)
+    big = jnp.where(ok, big, both_inf)
     u2 = u * u
-    a = u + u * u2 * _horner(_POLY[dt]["atan"], u2)
-    a = jnp.where(big, a + np.pi / 4, a)
-    # Quadrant: atan2 = offset ± a with offset 0, pi/2 or pi; the offset is a rounded head
-    # plus a tail added last, so that the sum keeps its last bit.
+    # atan(u + u_lo) = atan u + u_lo / (1 + u^2).
+    a_lo = u * u2 * _horner(_POLY[dt]["atan"], u2) + u_lo * (1.0 - u2)
+    # atan2 = j pi/4 + sigma atan(u): j in 0..4 from the octant, sigma = +-1.
     neg = jnp.signbit(x)
-    half_pi = float(dt.type(np.pi / 2))
-    tail = float(_HALF_PI - Fraction(half_pi))
-    head = jnp.where(swap, half_pi, jnp.where(neg, 2 * half_pi, 0.0))
-    tail = jnp.where(swap, tail, jnp.where(neg, 2 * tail, 0.0))
-    a = (head + jnp.where(swap ^ neg, -a, a)) + tail
-    # The sign as a division by +-1 (exact; see _poly_sincos).
-    return a / jnp.where(jnp.signbit(y), -1.0, 1.0)
+    sigma = jnp.where(swap ^ neg, -1.0, 1.0).astype(dt)
+    j = jnp.where(swap, 2.0, jnp.where(neg, 4.0, 0.0)) + sigma * jnp.where(big, 1.0, 0.0)
+    # pi/4 as a head of (p - 3) bits, so that j * head is exact, and a tail.
+    t = _TRIG[dt]
+    q_head = Fraction(math.floor(_HALF_PI / 2 * 2 ** (t.mant - 3))) / 2 ** (t.mant - 3)
+    q_tail = float(_HALF_PI / 2 - q_head)
+    s, e = _two_sum(j * float(q_head), sigma * u)
+    a = s + (e + (sigma * a_lo + j * q_tail))
+    # The sign as a division by +-1 (exact; see _sincos_from).
+    return a / jnp.where(jnp.signbit(y), -1.0, 1.0).astype(dt)
 
 
 @jax.custom_jvp
 def _atan2(y, x):
     if x.dtype not in _POLY:
         return jnp.arctan2(y, x)
-    return _poly_atan2(y, x)
+    return lax.platform_dependent(y, x, cpu=_poly_atan2, default=jnp.arctan2)
 
 
 @_atan2.defjvp
@@ -330,9 +585,15 @@ def _atan2_jvp(primals, tangents):
 
 @jax.jit
 def atan2(y, x):
-    """`jnp.arctan2(y, x)`, vectorised, with the same signed-zero and infinity cases;
-    values within 2 ulp of NumPy's. Dtypes other than float32/float64 use `jnp.arctan2`.
-    The arguments are promoted to one float dtype and broadcast before the custom JVP."""
+    """`jnp.arctan2(y, x)`, vectorised, with the same signed-zero and infinity cases.
+
+    Within 1 ulp of the exact value (measured against mpmath in tests/test_numerics.py
+    on all quadrants, ratios from 0 to inf, tiny and subnormal arguments: at most
+    0.6 ulp in float32 and float64). Arguments whose ratio is below the smallest normal
+    number give a zero of the right sign (XLA:CPU flushes subnormal results). Other
+    platforms, and other dtypes, use `jnp.arctan2`. The arguments are promoted to one
+    float dtype and broadcast before the custom JVP, `(x dy - y dx) / (x^2 + y^2)`.
+    """
     return _atan2(*jnp.broadcast_arrays(*common_float(y, x)))
 
 
