@@ -1,89 +1,164 @@
-"""The vectorised sin, cos and atan2 of `jaxrot._numerics` against NumPy in long double.
+"""The vectorised sin, cos and atan2 and the series helpers of `jaxrot._numerics`, against
+mpmath.
 
-These replace `jnp.sin`, `jnp.cos` and `jnp.arctan2` everywhere in the library, so they
-are held to the reference here: at most 2 ulp, the same special values (signed zeros,
-infinities, NaN), the same derivatives, and the scalar fallback for large arguments.
+sincos and atan2 replace `jnp.sin`, `jnp.cos` and `jnp.arctan2` everywhere in the library,
+so they are held to the exact values: true ulp errors (the error divided by the spacing of
+floats at the exact value) on random, hard (near multiples of pi/2, the worst cases of the
+reduction, the Cody-Waite bound) and extreme (tiny, subnormal, huge) arguments, the IEEE
+special values, and their derivatives. The series helpers are checked in value and first
+and second derivatives just below and just above their switch.
 """
 
+import functools
 import importlib.util
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import mpmath
 import numpy as np
 import pytest
 
 from jaxrot import _numerics as nm
 
 ROOT = Path(__file__).resolve().parents[1]
-LD = np.longdouble
+MP = mpmath.mp.clone()
+MP.prec = 320
+
+# The bounds stated in the docstrings of `sincos` and `atan2`.
+SINCOS_ULP = 0.9
+ATAN2_ULP = 0.75
 
 
-def _ulp_error_abs(got, exact, dtype):
-    """Absolute error in units of eps (|sin|, |cos| <= 1)."""
-    return float(np.max(np.abs(np.asarray(got, LD) - exact)) / LD(np.finfo(dtype).eps))
+def _ulp(value, dtype):
+    """The spacing of `dtype` floats at the exact `value` (subnormal spacing below)."""
+    fi = np.finfo(dtype)
+    if value == 0:
+        return MP.mpf(2) ** (fi.minexp - fi.nmant)
+    _, e = MP.frexp(value)  # |value| in [2^(e-1), 2^e)
+    return MP.mpf(2) ** max(int(e) - 1 - fi.nmant, fi.minexp - fi.nmant)
 
 
-def _ulp_error_rel(got, exact, dtype):
-    exact = np.asarray(exact, LD)
-    scale = np.maximum(np.abs(exact), LD(np.finfo(dtype).tiny))
-    return float(np.max(np.abs(np.asarray(got, LD) - exact) / scale) / LD(np.finfo(dtype).eps))
+def _ulp_errors(got, exact, dtype):
+    return np.array(
+        [float(abs(MP.mpf(float(g)) - v) / _ulp(v, dtype)) for g, v in zip(got, exact, strict=True)]
+    )
 
 
-@pytest.mark.parametrize("limit", [1.0, 10.0, 1e3, 5e4])
-def test_sincos_accuracy(dtype, limit):
-    x = np.random.default_rng(0).uniform(-limit, limit, 100_000).astype(dtype)
-    s, c = jax.jit(nm.sincos)(jnp.asarray(x))
-    assert s.dtype == c.dtype == dtype
-    assert _ulp_error_abs(s, np.sin(x.astype(LD)), dtype) <= 2.0
-    assert _ulp_error_abs(c, np.cos(x.astype(LD)), dtype) <= 2.0
+# Worst cases of |x 2/pi - k| over all finite floats: float32 by an exhaustive search over
+# all float32 (the first is the global worst case, the third the worst below the
+# Cody-Waite bound), float64 from Muller, "Elementary Functions" (2016), table 11.1.
+HARD = {
+    np.float32: [
+        16367173 * 2.0**72,
+        10741887 * 2.0**11,
+        16573937 * 2.0**-16,
+        10057457 * 2.0**62,
+        11617958 * 2.0**17,
+        9012376 * 2.0**53,
+        14173733 * 2.0**88,
+    ],
+    np.float64: [6381956970095103 * 2.0**797],
+}
 
 
-def test_sincos_relative_accuracy_small_arguments(dtype):
-    # Near 0, sin x ~ x: the error must be small relative to x, not only to 1.
-    x = (np.geomspace(1e-30, np.pi / 4, 20_000) * np.array([1, -1])[:, None]).ravel()
-    x = x.astype(dtype)
-    s, _ = nm.sincos(jnp.asarray(x))
-    assert _ulp_error_rel(s, np.sin(x.astype(LD)), dtype) <= 2.0
+@functools.cache
+def _sincos_sample(dtype):
+    """(in_range, beyond): arguments within the Cody-Waite bound, and beyond it."""
+    dtype = np.dtype(dtype).type
+    rng = np.random.default_rng(7)
+    bound = nm._TRIG[np.dtype(dtype)].bound
+    fi = np.finfo(dtype)
+    # Floats next to k pi/2: the zeros of sin (k even) and cos (k odd).
+    ks = np.concatenate([np.arange(1, 200), rng.integers(200, int(bound / 1.6), 150)])
+    near = np.array([float(MP.mpf(int(k)) * MP.pi / 2) for k in ks]).astype(dtype)
+    near = np.concatenate([near, np.nextafter(near, dtype(np.inf)), np.nextafter(near, dtype(0))])
+    tiny = np.array([2.0**-12, 2.0**-13, 2.0**-26, 2.0**-27, 1e-30, 1e-38], dtype)
+    subnormal = (fi.smallest_subnormal * np.array([1, 3, 1000, 2**20])).astype(dtype)
+    edge = np.array([bound, np.nextafter(dtype(bound), dtype(0)), np.pi / 4, 0.7853982], dtype)
+    hard = np.array(HARD[dtype], dtype)
+    in_range = np.concatenate(
+        [rng.uniform(-10, 10, 200), rng.uniform(-bound, bound, 100), near, tiny, subnormal, edge]
+        + [hard[hard <= bound]]
+    ).astype(dtype)
+    in_range = np.concatenate([in_range, -in_range])
+    in_range = in_range[np.abs(in_range) <= bound]
+    big_k = np.exp(rng.uniform(np.log(bound), np.log(float(fi.max)) - 1, 150))
+    far = np.array([float(MP.mpf(float(k)) * MP.pi / 2) for k in big_k]).astype(dtype)
+    huge = np.exp(rng.uniform(np.log(bound), np.log(float(fi.max)), 150)).astype(dtype)
+    edge = np.array([fi.max, bound * 2, np.nextafter(dtype(bound), dtype(np.inf))], dtype)
+    beyond = np.concatenate([far, np.nextafter(far, dtype(0)), huge, edge, hard[hard > bound]])
+    beyond = np.concatenate([beyond, -beyond])
+    return in_range, beyond
 
 
-def test_sincos_near_multiples_of_half_pi(dtype):
-    # The quadrant boundaries: k pi/2 rounded to the dtype, and the neighbours.
-    k = np.arange(-2000, 2001)
-    x = (k * (np.pi / 2)).astype(dtype)
-    x = np.concatenate([x, np.nextafter(x, np.inf), np.nextafter(x, -np.inf)])
-    s, c = nm.sincos(jnp.asarray(x))
-    assert _ulp_error_abs(s, np.sin(x.astype(LD)), dtype) <= 2.0
-    assert _ulp_error_abs(c, np.cos(x.astype(LD)), dtype) <= 2.0
+@functools.cache
+def _sincos_exact(dtype):
+    in_range, beyond = _sincos_sample(dtype)
+    xs = np.concatenate([in_range, beyond])
+    return [MP.sin(MP.mpf(float(x))) for x in xs], [MP.cos(MP.mpf(float(x))) for x in xs]
 
 
-def test_sincos_large_arguments_fall_back(dtype):
-    # One element beyond the exact-reduction bound sends the whole array to jnp.sin/cos.
-    x = np.array([0.3, 1e6, 1e30, -7e8, 2.0], dtype)
-    s, c = jax.jit(nm.sincos)(jnp.asarray(x))
-    np.testing.assert_array_equal(np.asarray(s), np.asarray(jnp.sin(jnp.asarray(x))))
-    np.testing.assert_array_equal(np.asarray(c), np.asarray(jnp.cos(jnp.asarray(x))))
+def test_sincos_ulp_error(dtype):
+    # Within the bound the Cody-Waite path runs; an array with one element beyond it runs
+    # the Payne-Hanek path for every element, so the whole sample checks that path too.
+    in_range, beyond = _sincos_sample(dtype)
+    es, ec = _sincos_exact(dtype)
+    f = jax.jit(nm.sincos)
+    s1, c1 = f(jnp.asarray(in_range))
+    s2, c2 = f(jnp.asarray(np.concatenate([in_range, beyond])))
+    assert s1.dtype == c1.dtype == dtype
+    n = len(in_range)
+    worst = {
+        "cw sin": _ulp_errors(np.asarray(s1), es[:n], dtype).max(),
+        "cw cos": _ulp_errors(np.asarray(c1), ec[:n], dtype).max(),
+        "ph sin": _ulp_errors(np.asarray(s2), es, dtype).max(),
+        "ph cos": _ulp_errors(np.asarray(c2), ec, dtype).max(),
+    }
+    assert max(worst.values()) <= SINCOS_ULP, worst
+
+
+def test_sincos_relative_error_near_zeros(dtype):
+    # Near k pi/2 the result is small, and the error must be small relative to it: an
+    # absolute error of one eps would be 2^30 ulp at the worst float32 case.
+    eps = float(np.finfo(dtype).eps)
+    in_range, beyond = _sincos_sample(dtype)
+    xs = np.concatenate([in_range, beyond])
+    es, ec = _sincos_exact(dtype)
+    s, c = jax.jit(nm.sincos)(jnp.asarray(xs))
+    s_in, c_in = jax.jit(nm.sincos)(jnp.asarray(in_range))
+    for got, exact in ((s, es), (c, ec), (s_in, es), (c_in, ec)):
+        got = np.asarray(got)
+        small = [i for i in range(len(got)) if abs(exact[i]) < 1e-3]
+        assert len(small) > 100
+        rel = [float(abs(MP.mpf(float(got[i])) - exact[i]) / abs(exact[i])) for i in small]
+        assert max(rel) <= SINCOS_ULP * eps, max(rel) / eps
 
 
 def test_sincos_special_values(dtype):
-    x = jnp.asarray([0.0, -0.0, np.inf, -np.inf, np.nan], dtype)
-    s, c = nm.sincos(x)
-    s, c = np.asarray(s), np.asarray(c)
-    assert s[0] == 0 and not np.signbit(s[0])
-    assert s[1] == 0 and np.signbit(s[1])
-    np.testing.assert_array_equal(c[:2], [1.0, 1.0])
-    assert np.isnan(s[2:]).all() and np.isnan(c[2:]).all()
+    sub = float(np.finfo(dtype).smallest_subnormal)
+    x = jnp.asarray([0.0, -0.0, sub * 3, -sub, 1e-30, np.nan, np.inf, -np.inf], dtype)
+    # Without the infinities the Cody-Waite path runs, with them the Payne-Hanek path.
+    for arr in (x[:6], x):
+        s, c = (np.asarray(v) for v in nm.sincos(arr))
+        assert s[0] == 0 and not np.signbit(s[0])
+        assert s[1] == 0 and np.signbit(s[1])
+        # Subnormal and tiny arguments: sin x = x, kept exactly (also the subnormals).
+        np.testing.assert_array_equal(s[2:5], np.asarray(x[2:5]))
+        np.testing.assert_array_equal(c[:5], np.ones(5))
+        assert np.isnan(s[5:]).all() and np.isnan(c[5:]).all()
     # NaN alone keeps the fast path, and stays NaN.
     s, c = nm.sincos(jnp.asarray([np.nan, 1.0], dtype))
     assert np.isnan(s[0]) and np.isnan(c[0]) and s[1] == pytest.approx(np.sin(1.0), rel=1e-6)
 
 
-def test_sincos_fast_path_keeps_signed_zeros(dtype):
-    # Without an infinity or a large value in the array, so that the polynomial path runs.
-    x = jnp.asarray([-0.0, 0.0, 1.0], dtype)
-    s, c = jax.jit(nm.sincos)(x)
-    assert np.signbit(np.asarray(s[0])) and not np.signbit(np.asarray(s[1]))
-    np.testing.assert_array_equal(np.asarray(c[:2]), [1.0, 1.0])
+@pytest.mark.parametrize("shape", [(), (1,), (3, 1, 2, 1), (0,), (2, 0)])
+def test_sincos_atan2_shapes(dtype, shape):
+    x = jnp.asarray(np.random.default_rng(0).uniform(-4, 4, shape), dtype)
+    s, c = nm.sincos(x)
+    a = nm.atan2(x, 0.5 * x + 1)
+    assert s.shape == c.shape == a.shape == shape
+    assert s.dtype == c.dtype == a.dtype == dtype
 
 
 def test_integer_arguments_differentiate():
@@ -93,41 +168,128 @@ def test_integer_arguments_differentiate():
     np.testing.assert_allclose(nm.sincos(3)[0], np.sin(3.0), rtol=1e-6)
 
 
-def test_sincos_vmap_and_grad(dtype):
+def test_sincos_vmap_and_derivatives(dtype):
     x = jnp.asarray(np.linspace(-7, 7, 31), dtype)
-    # Under vmap both paths run (the cond becomes a select); XLA may contract the
-    # polynomial into FMAs differently there, so allow an ulp.
-    s, c = jax.vmap(nm.sincos)(x)
-    s0, c0 = nm.sincos(x)
-    ulp = np.finfo(dtype).eps
-    np.testing.assert_allclose(s, s0, rtol=0, atol=ulp)
-    np.testing.assert_allclose(c, c0, rtol=0, atol=ulp)
-    ds = jax.vmap(jax.grad(nm.sin))(x)
-    dc = jax.vmap(jax.grad(nm.cos))(x)
-    d2s = jax.vmap(jax.grad(jax.grad(nm.sin)))(x)
-    rtol = 1e-6 if dtype == np.float32 else 1e-14
-    np.testing.assert_allclose(ds, np.cos(np.asarray(x)), rtol=rtol, atol=rtol)
-    np.testing.assert_allclose(dc, -np.sin(np.asarray(x)), rtol=rtol, atol=rtol)
-    np.testing.assert_allclose(d2s, -np.sin(np.asarray(x)), rtol=rtol, atol=rtol)
+    big = x.at[3].set(1e9)  # one element beyond the Cody-Waite bound
+
+    @jax.jit
+    def transforms(x, big):
+        return {
+            "vmap": jax.vmap(nm.sincos)(x),
+            "vmap big": jax.vmap(nm.sincos)(big),
+            "vmap vmap": jax.vmap(jax.vmap(nm.sincos))(big.reshape(31, 1)),
+            "grad sin": jax.vmap(jax.grad(nm.sin))(x),
+            "grad cos": jax.vmap(jax.grad(nm.cos))(x),
+            "hessian sin": jax.vmap(jax.hessian(nm.sin))(x),
+            "grad grad cos": jax.vmap(jax.grad(jax.grad(nm.cos)))(x),
+            "jacfwd sin": jax.jacfwd(nm.sin)(x),
+            "jacrev cos": jax.jacrev(nm.cos)(x),
+            "plain": nm.sincos(x),
+            "plain big": nm.sincos(big),
+        }
+
+    out = transforms(x, big)
+    # The batched function is the function itself (custom_vmap): identical results, also
+    # with an element beyond the Cody-Waite bound in the batch.
+    s, c = out["plain"]
+    np.testing.assert_array_equal(out["vmap"][0], s)
+    np.testing.assert_array_equal(out["vmap big"][1], out["plain big"][1])
+    np.testing.assert_array_equal(out["vmap vmap"][0][:, 0], out["plain big"][0])
+    # The derivatives are exactly cos and -sin (the custom JVP), through every transform.
+    np.testing.assert_array_equal(out["grad sin"], c)
+    np.testing.assert_array_equal(out["grad cos"], -s)
+    np.testing.assert_array_equal(out["hessian sin"], -s)
+    np.testing.assert_array_equal(out["grad grad cos"], -c)
+    np.testing.assert_array_equal(np.diag(out["jacfwd sin"]), c)
+    np.testing.assert_array_equal(np.diag(out["jacrev cos"]), -s)
 
 
 def test_other_dtypes_use_jnp():
-    x = jnp.asarray([0.1, 1.0, 3.0], jnp.float16)
-    s, c = nm.sincos(x)
-    assert s.dtype == jnp.float16
-    np.testing.assert_array_equal(np.asarray(s), np.asarray(jnp.sin(x)))
-    np.testing.assert_array_equal(np.asarray(nm.atan2(x, x)), np.asarray(jnp.arctan2(x, x)))
+    for dt in (jnp.float16, jnp.bfloat16):
+        x = jnp.asarray([0.1, 1.0, 3.0], dt)
+        s, c = nm.sincos(x)
+        assert s.dtype == c.dtype == dt
+        np.testing.assert_array_equal(np.asarray(s), np.asarray(jnp.sin(x)))
+        np.testing.assert_array_equal(np.asarray(c), np.asarray(jnp.cos(x)))
+        np.testing.assert_array_equal(np.asarray(nm.atan2(x, x)), np.asarray(jnp.arctan2(x, x)))
 
 
-def test_atan2_accuracy(dtype):
-    rng = np.random.default_rng(1)
-    n = 100_000
-    lim = 30 if dtype == np.float32 else 200
-    y = (rng.standard_normal(n) * np.exp(rng.uniform(-lim, lim, n))).astype(dtype)
-    x = (rng.standard_normal(n) * np.exp(rng.uniform(-lim, lim, n))).astype(dtype)
-    a = jax.jit(nm.atan2)(jnp.asarray(y), jnp.asarray(x))
-    assert a.dtype == dtype
-    assert _ulp_error_rel(a, np.arctan2(y.astype(LD), x.astype(LD)), dtype) <= 2.0
+def test_other_platforms_use_native_functions():
+    # Lowered for a GPU (no GPU needed): the native ops, none of the CPU polynomial.
+    x = jnp.zeros(8, jnp.float32)
+    for plat in ("cuda", "rocm", "tpu"):
+        text = jax.jit(nm.sincos).trace(x).lower(lowering_platforms=(plat,)).as_text()
+        assert "stablehlo.sine" in text and "stablehlo.cosine" in text
+        text2 = jax.jit(nm.atan2).trace(x, x).lower(lowering_platforms=(plat,)).as_text()
+        assert "stablehlo.atan2" in text2
+        for t in (text, text2):
+            assert "bitcast_convert" not in t and "stablehlo.multiply" not in t
+    cpu = jax.jit(nm.sincos).trace(x).lower(lowering_platforms=("cpu",)).as_text()
+    assert "stablehlo.sine" not in cpu and "bitcast_convert" in cpu
+
+
+@functools.cache
+def _atan2_sample(dtype):
+    dtype = np.dtype(dtype).type
+    fi = np.finfo(dtype)
+    rng = np.random.default_rng(3)
+    n = 600
+    lim = np.log(float(fi.max)) - 1
+    mag = np.exp(rng.uniform(-lim, lim, (2, n)))
+    y, x = (mag * rng.choice([-1, 1], (2, n))).astype(dtype)
+    # Ratios near tan(pi/8) and 1 (the switches of the reduction), in all quadrants.
+    t = np.concatenate([np.linspace(0.40, 0.43, 60), np.linspace(0.98, 1.02, 40), [0.41421356]])
+    s = rng.choice([-1, 1], (2, len(t)))
+    y2, x2 = (s[0] * t).astype(dtype), (s[1] * np.ones_like(t)).astype(dtype)
+    # Tiny and subnormal pairs (their ratio is ordinary), zeros, and the largest floats.
+    sub = fi.smallest_subnormal
+    tiny = np.array(
+        [
+            (sub * 7, 0.0),
+            (sub * 7, -0.0),
+            (-sub * 3, sub * 5),
+            (sub * 2**20, -sub * 3),
+            (fi.tiny, sub),
+            (sub, fi.tiny * 0.75),
+            (1e-30, 3e-31),
+            (0.0, sub),
+            (fi.max, fi.max),
+            (-fi.max, fi.max / 3),
+            (fi.max * 0.5, -fi.max),
+            (1.0, 1e-30),
+            (1e-30, 1.0),
+        ],
+        dtype,
+    ).T
+    y = np.concatenate([y, y2, x2 * 0.7, tiny[0], -tiny[0]]).astype(dtype)
+    x = np.concatenate([x, x2, y2 * 1.3, tiny[1], tiny[1]]).astype(dtype)
+    exact = [MP.atan2(MP.mpf(float(a)), MP.mpf(float(b))) for a, b in zip(y, x, strict=True)]
+    return y, x, exact
+
+
+def test_atan2_ulp_error(dtype):
+    y, x, exact = _atan2_sample(dtype)
+    got = np.asarray(jax.jit(nm.atan2)(jnp.asarray(y), jnp.asarray(x)))
+    assert got.dtype == dtype
+    tiny = float(np.finfo(dtype).tiny)
+    normal = np.array([abs(v) >= tiny for v in exact])
+    err = _ulp_errors(got[normal], [v for v, ok in zip(exact, normal, strict=True) if ok], dtype)
+    assert err.max() <= ATAN2_ULP, (err.max(), y[normal][err.argmax()], x[normal][err.argmax()])
+    # A result below the smallest normal number is flushed to a zero of its sign.
+    tiny_exact = [v for v, ok in zip(exact, normal, strict=True) if not ok]
+    for g, v in zip(got[~normal], tiny_exact, strict=True):
+        assert g == 0 or abs(MP.mpf(float(g)) - v) <= _ulp(v, dtype)
+        assert np.signbit(g) == (v < 0) or v == 0
+
+
+def test_atan2_subnormal_arguments(dtype):
+    # XLA:CPU reads subnormal operands as zero; the ratio of two of them is ordinary.
+    sub = float(np.finfo(dtype).smallest_subnormal)
+    y = jnp.asarray([sub * 9, sub * 9, -sub * 9, sub, sub * 5], dtype)
+    x = jnp.asarray([0.0, -0.0, sub * 9, -sub, sub * 5], dtype)
+    got = np.asarray(nm.atan2(y, x))
+    want = np.array([np.pi / 2, np.pi / 2, -np.pi / 4, 3 * np.pi / 4, np.pi / 4], dtype)
+    np.testing.assert_array_equal(got, want)
 
 
 def test_atan2_special_values(dtype):
@@ -136,7 +298,7 @@ def test_atan2_special_values(dtype):
     got = np.asarray(nm.atan2(jnp.asarray(Y), jnp.asarray(X)))
     ref = np.arctan2(Y, X)
     both_nan = np.isnan(got) & np.isnan(ref)
-    close = np.abs(got.astype(LD) - ref) <= 2 * np.finfo(dtype).eps * np.abs(ref.astype(LD))
+    close = np.abs(got.astype(np.float64) - ref) <= np.finfo(dtype).eps * np.abs(ref)
     assert np.all(both_nan | (close & (np.signbit(got) == np.signbit(ref)))), (Y, X, got, ref)
 
 
@@ -145,15 +307,18 @@ def test_atan2_broadcasts_and_differentiates(dtype):
     x = jnp.asarray([-1.5, 0.5, 3.0], dtype)
     a = nm.atan2(y, x)
     assert a.shape == (5, 3)
-    ref = np.arctan2(np.asarray(y), np.asarray(x))
-    np.testing.assert_allclose(a, ref, rtol=4 * np.finfo(dtype).eps)
+    # The derivative is the formula (x dy - y dx) / (x^2 + y^2), as jnp.arctan2's.
     gy, gx = jax.grad(lambda y, x: nm.atan2(y, x).sum(), argnums=(0, 1))(y, x)
-    ry, rx = jax.grad(lambda y, x: jnp.arctan2(y, x).sum(), argnums=(0, 1))(y, x)
-    rtol = 1e-6 if dtype == np.float32 else 1e-14
-    np.testing.assert_allclose(gy, ry, rtol=rtol)
-    np.testing.assert_allclose(gx, rx, rtol=rtol)
+    r2 = x * x + y * y
+    eps = np.finfo(dtype).eps
+    np.testing.assert_allclose(gy, (x / r2).sum(axis=1, keepdims=True), rtol=4 * eps)
+    np.testing.assert_allclose(gx, (-y / r2).sum(axis=0), rtol=4 * eps)
+    np.testing.assert_array_equal(
+        jax.vmap(nm.atan2)(y[:, 0], y[:, 0] + 3), nm.atan2(y, y + 3)[:, 0]
+    )
     jac = jax.jacfwd(nm.atan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
-    rjac = jax.jacfwd(jnp.arctan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
+    rjac = jax.jacrev(jnp.arctan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
+    rtol = 1e-6 if dtype == np.float32 else 1e-14
     np.testing.assert_allclose(jac[0], rjac[0], rtol=rtol)
     np.testing.assert_allclose(jac[1], rjac[1], rtol=rtol)
 
@@ -164,16 +329,188 @@ def test_coefficients_come_from_the_fitting_script():
     spec.loader.exec_module(fit)
     for dtype, fits in fit.fit_all().items():
         for name, (coef, err) in fits.items():
-            assert err < 0.5, (dtype, name, err)
+            # The approximation error leaves most of an ulp to the evaluation's rounding.
+            assert err < 0.05, (dtype, name, err)
             assert nm._POLY[np.dtype(dtype)][name] == coef, (dtype, name)
 
 
-def test_reduction_constants_sum_to_half_pi():
-    for dtype, pieces in nm._HALF_PI_PIECES.items():
-        bits = nm._REDUCTION_BITS[dtype][1]
-        for p in pieces[:-1]:
-            mantissa, _ = np.frexp(p)
-            # A short mantissa, so that k * p is exact for the k the fast path allows.
-            assert float(mantissa * 2**bits).is_integer(), (dtype, p)
-        total = sum(nm.Fraction(p) for p in pieces)
-        assert abs(float(total - nm._HALF_PI)) < 2.0 ** -(2 * np.finfo(dtype).nmant)
+def test_reduction_constants():
+    for dtype, t in nm._TRIG.items():
+        bits = {np.dtype(np.float32): 8, np.dtype(np.float64): 27}[dtype]
+        for i, p in enumerate(t.pieces[:-1]):
+            # At most `bits` bits on a fixed grid: k * p is exact for |k| < 2^(p - bits).
+            scaled = nm.Fraction(p) * 2 ** ((i + 1) * bits - 1)
+            assert scaled.denominator == 1 and scaled < 2**bits, (dtype, i, p)
+        total = sum(nm.Fraction(p) for p in t.pieces)
+        assert abs(float(total - nm._HALF_PI)) < 2.0 ** -(2 * np.finfo(dtype).nmant + 20)
+        # The window table is 2/pi's bits.
+        v = 0
+        for limb in t.table:
+            v = (v << t.limb) + int(limb)
+        two_over_pi = nm.Fraction(v, 2 ** (len(t.table) * t.limb - t.pad))
+        assert abs(two_over_pi * nm._HALF_PI - 1) < nm.Fraction(
+            1, 2 ** (len(t.table) * t.limb - t.pad - 2)
+        )
+    assert abs(float(nm._HALF_PI) - np.pi / 2) < 1e-16
+
+
+# --------------------------------------------------------------------------------------
+# Series helpers: value, first and second derivative on both sides of the switch
+# --------------------------------------------------------------------------------------
+
+M = mpmath
+
+
+def _half_cot(u):
+    h = M.sqrt(u) / 2
+    return (1 - h * M.cot(h)) / u
+
+
+SERIES = {
+    # name: (mpmath function of u, jaxrot function of u, switch, bounds in eps)
+    "cos_half": (
+        lambda u: M.cos(M.sqrt(u) / 2),
+        lambda u: nm.half_angle_terms(u)[0],
+        4.0,
+        (2, 4, 64),
+    ),
+    "sinc_half": (
+        lambda u: M.sin(M.sqrt(u) / 2) / M.sqrt(u),
+        lambda u: nm.half_angle_terms(u)[1],
+        4.0,
+        (2, 4, 64),
+    ),
+    "one_minus_cos": (
+        lambda u: (1 - M.cos(M.sqrt(u))) / u,
+        nm.one_minus_cos_over_sq,
+        4.0,
+        (2, 8, 64),
+    ),
+    "theta_minus_sin": (
+        lambda u: (M.sqrt(u) - M.sin(M.sqrt(u))) / u**1.5,
+        nm.theta_minus_sin_over_cube,
+        9.0,
+        (2, 8, 64),
+    ),
+    "half_cot": (_half_cot, nm.half_cot_term, 4.0, (2, 32, 256)),
+    "atan_ratio": (
+        lambda u: 2 * M.atan(M.sqrt(u)) / M.sqrt(u),
+        lambda u: nm.atan_ratio(u, jnp.ones_like(u)),
+        0.2,
+        (2, 32, 256),
+    ),
+}
+
+
+AT_ZERO = {
+    "cos_half": (1, -1 / 8, 1 / 384),
+    "sinc_half": (1 / 2, -1 / 48, 1 / 3840),
+    "one_minus_cos": (1 / 2, -1 / 24, 1 / 720),
+    "theta_minus_sin": (1 / 6, -1 / 120, 1 / 5040),
+    "half_cot": (1 / 12, 1 / 720, 1 / 30240),
+    "atan_ratio": (2, -2 / 3, 2 / 5),
+}
+
+
+@functools.cache
+def _series_points(dtype):
+    """Per helper: 8 floats just below the switch (the last the float next to it), the
+    switch and 7 floats above."""
+    out = []
+    for _, _, u0, _ in SERIES.values():
+        below = np.geomspace(0.6 * u0, u0, 8).astype(dtype)
+        below[-1] = np.nextafter(dtype(u0), dtype(0))
+        above = np.geomspace(u0, 1.6 * u0, 8).astype(dtype)
+        out.append(np.concatenate([below, above]))
+    return np.stack(out)
+
+
+@functools.cache
+def _series_exact(dtype):
+    """[helper][order][point]: f, f', f'' from mpmath's Taylor expansion."""
+    pts = _series_points(dtype)
+    out = []
+    with M.workdps(30):
+        for row, (ref, _, _, _) in zip(pts, SERIES.values(), strict=True):
+            t = [M.taylor(ref, M.mpf(float(u)), 2) for u in row]
+            out.append([[c[d] * (2 if d == 2 else 1) for c in t] for d in range(3)])
+    return out
+
+
+def test_series_helpers_both_sides_of_switch(dtype):
+    pts = _series_points(dtype)
+    fns = [f for _, f, _, _ in SERIES.values()]
+
+    @jax.jit
+    def all_derivatives(u):
+        return [
+            (jax.vmap(f)(row), jax.vmap(jax.grad(f))(row), jax.vmap(jax.hessian(f))(row))
+            for f, row in zip(fns, u, strict=True)
+        ]
+
+    got = all_derivatives(jnp.asarray(pts))
+    eps = float(np.finfo(dtype).eps)
+    exact = _series_exact(dtype)
+    for name, g, ex in zip(SERIES, got, exact, strict=True):
+        bounds = SERIES[name][3]
+        for d in range(3):
+            vals = np.asarray(g[d])
+            rel = np.array(
+                [
+                    float(abs(M.mpf(float(v)) - e) / abs(e)) / eps
+                    for v, e in zip(vals, ex[d], strict=True)
+                ]
+            )
+            # Below and above the switch, each within its bound; and so continuous
+            # across it (the jump from the last float below to the switch is within both).
+            assert rel[:8].max() <= bounds[d], (name, "below", d, rel[:8].max())
+            assert rel[8:].max() <= bounds[d], (name, "above", d, rel[8:].max())
+            jump = abs(float(vals[8]) - float(vals[7])) / abs(float(ex[d][8])) / eps
+            assert jump <= 2 * bounds[d] + 2, (name, "jump", d, jump)
+        # At 0 the series gives the Taylor coefficients f(0), f'(0), f''(0)/2.
+        f = fns[list(SERIES).index(name)]
+        zero = jnp.zeros((), dtype)
+        vals0 = [float(f(zero)), float(jax.grad(f)(zero)), float(jax.hessian(f)(zero)) / 2]
+        np.testing.assert_allclose(vals0, [float(c) for c in AT_ZERO[name]], rtol=2 * eps)
+
+
+def test_atan_ratio_derivatives_in_both_arguments(dtype):
+    # Around the switch s2 = 0.2 w^2, for several w; the hessian w.r.t. (s2, w).
+    eps = float(np.finfo(dtype).eps)
+    pts = [(x2 * w * w, w) for w in (0.6, 1.0, 1.7) for x2 in (0.15, 0.199, 0.2, 0.201, 0.25)]
+    s2 = jnp.asarray([p[0] for p in pts], dtype)
+    w = jnp.asarray([p[1] for p in pts], dtype)
+    val = jax.jit(jax.vmap(nm.atan_ratio))(s2, w)
+    grad = jax.jit(jax.vmap(jax.grad(nm.atan_ratio, argnums=(0, 1))))(s2, w)
+    hess = jax.jit(jax.vmap(jax.hessian(nm.atan_ratio, argnums=(0, 1))))(s2, w)
+
+    def f(a, b):
+        return 2 * M.atan2(M.sqrt(a), b) / M.sqrt(a)
+
+    for i in range(len(pts)):
+        a, b = (M.mpf(float(np.asarray(v)[i])) for v in (s2, w))
+        got = {
+            (0, 0): val[i],
+            (1, 0): grad[0][i],
+            (0, 1): grad[1][i],
+            (2, 0): hess[0][0][i],
+            (1, 1): hess[0][1][i],
+            (0, 2): hess[1][1][i],
+        }
+        for order, g in got.items():
+            with M.workdps(40):
+                e = M.diff(f, (a, b), order)
+            rel = float(abs(M.mpf(float(g)) - e) / abs(e)) / eps
+            assert rel <= (2, 32, 256)[sum(order)], (pts[i], order, rel)
+
+
+def test_series_helpers_stay_finite_far_from_the_switch(dtype):
+    # The long series must not overflow in the branch that is not selected: values and
+    # gradients stay finite for large squared angles (and at 0, on the series side).
+    u = jnp.asarray([0.0, 1e-30, 50.0, 1e4, 1e10, 1e30], dtype)
+    fns = [f for _, f, _, _ in SERIES.values()]
+    vals, grads = jax.jit(
+        lambda u: ([jax.vmap(f)(u) for f in fns], [jax.vmap(jax.grad(f))(u) for f in fns])
+    )(u)
+    for name, v, g in zip(SERIES, vals, grads, strict=True):
+        assert np.isfinite(np.asarray(v)).all() and np.isfinite(np.asarray(g)).all(), name

@@ -117,11 +117,11 @@ def default_atol(dtype) -> float:
 
 
 def taylor_threshold(dtype) -> float:
-    """Below this squared angle we switch to a Taylor series.
+    """The default switch of `series_or_exact`: below this squared angle, a series.
 
-    The series used here are truncated after the theta^4 term, so their error is
-    O(theta^6); the threshold theta^2 < eps^(1/3) keeps that error under one ulp,
-    while the exact branch above it still loses at most a few ulp to cancellation.
+    eps^(1/3) suits a series truncated after its u^3 term whose exact form does not
+    cancel (such as `log1p_over_x`): the series' error is O(u^4) < eps there. The
+    trigonometric helpers further down cancel, and switch at u of order one instead.
     """
     return float(jnp.finfo(dtype).eps) ** (1.0 / 3.0)
 
@@ -424,14 +424,13 @@ def _sincos_from(x, reduce):
     finite = jnp.isfinite(x)
     sin_x = jnp.where(finite, sin_x, np.nan)
     cos_x = jnp.where(finite, cos_x, np.nan)
-    # sin x rounds to x below 2^-(p/2): this keeps -0 and subnormals (which XLA:CPU's
-    # arithmetic flushes to zero) exactly.
-    tiny = jnp.abs(x) < 2.0 ** -(_TRIG[dt].mant // 2)
-    sin_x = jnp.where(tiny, x, sin_x)
     # The signs as divisions by +-1 (exact): XLA counts a division as expensive, so the
     # results are stored once rather than recomputed inside each consumer's loop.
-    sin_x = sin_x / jnp.where((q >= 2) & ~tiny, -1.0, 1.0).astype(dt)
+    sin_x = sin_x / jnp.where(q >= 2, -1.0, 1.0).astype(dt)
     cos_x = cos_x / jnp.where((q == 1) | (q == 2), -1.0, 1.0).astype(dt)
+    # sin x rounds to x below 2^-(p/2): selecting x keeps -0 and subnormals exactly,
+    # which any arithmetic (the division above included) flushes to zero on XLA:CPU.
+    sin_x = jnp.where(jnp.abs(x) < 2.0 ** -(_TRIG[dt].mant // 2), x, sin_x)
     return sin_x, cos_x
 
 
@@ -645,71 +644,140 @@ def series_or_exact(theta2, series, exact, *, threshold=None):
     """Evaluate `exact(theta2)` or, for small `theta2`, `series(theta2)`.
 
     `theta2` is a squared angle, so both branches are smooth functions of the input
-    vector and second derivatives at 0 stay finite. `exact` only ever sees
-    `theta2 >= threshold`.
+    vector and second derivatives at 0 stay finite. `exact` never sees
+    `theta2 < threshold / 2` (default threshold `taylor_threshold`) and `series` never
+    `theta2 > 2 threshold`: there each gets `threshold` instead, so that the branch not
+    selected stays finite (a long series overflows at large `theta2`) and so does its
+    gradient. Near the threshold itself both see `theta2`: where XLA evaluates
+    `theta2 < threshold` twice with different roundings (FMA contraction in one loop,
+    not in another), a substitute there would give the selected branch a wrong value
+    or gradient.
     """
     if threshold is None:
         threshold = taylor_threshold(theta2.dtype)
     small = theta2 < threshold
-    safe = jnp.where(small, jnp.ones_like(theta2), theta2)
-    return jnp.where(small, series(theta2), exact(safe))
+    below, above = _clip_to_sides(theta2, threshold)
+    return jnp.where(small, series(below), exact(above))
+
+
+def _clip_to_sides(u, threshold):
+    """(u for the series, u for the exact branch): see `series_or_exact`."""
+    below = jnp.where(u > 2 * threshold, threshold, u)
+    above = jnp.where(u < 0.5 * threshold, threshold, u)
+    return below, above
+
+
+# The series helpers below switch at a fixed u = theta^2 of order one, not at a power of
+# eps: the exact forms lose about eps/u (values), eps/u^2 (first) and eps/u^3 (second
+# derivatives) to cancellation, so near eps^(1/3) their derivatives were wrong in most
+# digits. Each Taylor series has as many terms as it needs to be exact to eps/8 in value
+# and both derivatives at its switch (checked against mpmath by tests/test_numerics.py).
+
+
+def _bernoulli(n: int) -> list[Fraction]:
+    """B_0 .. B_n (B_1 = -1/2), from sum_{k<=m} C(m+1, k) B_k = 0."""
+    b = [Fraction(1)]
+    for m in range(1, n + 1):
+        b.append(-sum(math.comb(m + 1, k) * b[k] for k in range(m)) / (m + 1))
+    return b
+
+
+_B = _bernoulli(44)
+_F = math.factorial
+
+# name: (k-th Taylor coefficient in u, switch u0, terms for float32 and float64)
+_SERIES = {
+    # cos(t/2) and sin(t/2)/t
+    "cos_half": (lambda k: Fraction((-1) ** k, 4**k * _F(2 * k)), 4.0, (7, 11)),
+    "sinc_half": (lambda k: Fraction((-1) ** k, 2 * 4**k * _F(2 * k + 1)), 4.0, (7, 11)),
+    # (1 - cos t)/t^2 and (t - sin t)/t^3
+    "one_minus_cos": (lambda k: Fraction((-1) ** k, _F(2 * k + 2)), 4.0, (9, 13)),
+    "theta_minus_sin": (lambda k: Fraction((-1) ** k, _F(2 * k + 3)), 9.0, (10, 14)),
+    # (1 - (t/2) cot(t/2))/t^2 = sum_k |B_{2k+2}| u^k / (2k+2)!  (x cot x's Bernoulli series)
+    "half_cot": (lambda k: abs(_B[2 * k + 2]) / _F(2 * k + 2), 4.0, (12, 21)),
+    # atan(x)/x in u = x^2
+    "atan": (lambda k: Fraction((-1) ** k, 2 * k + 1), 0.2, (16, 28)),
+}
+
+
+def _series(name, dtype):
+    """(Taylor coefficients, switch) of one helper's series for `dtype`; half precision
+    uses the float32 series."""
+    term, switch, (n32, n64) = _SERIES[name]
+    n = n64 if jnp.dtype(dtype) == jnp.float64 else n32
+    return tuple(float(term(k)) for k in range(n)), switch
 
 
 def half_angle_terms(theta2):
-    """`(cos(theta/2), sin(theta/2)/theta)` as functions of theta^2, smooth at 0: the
-    scalar part and the vector factor of exp on S^3, from one `sincos`."""
-    threshold = taylor_threshold(theta2.dtype)
-    small = theta2 < threshold
-    t = jnp.sqrt(jnp.where(small, jnp.ones_like(theta2), theta2))
+    r"""`(cos(θ/2), sin(θ/2)/θ)` as functions of θ², smooth at 0: the scalar part and the
+    vector factor of exp on S³, from one `sincos`.
+
+    Taylor series below θ² = 4, `sincos(θ/2)` above. Measured against mpmath on both sides
+    of the switch (tests/test_numerics.py): values within 2 eps, first derivatives
+    within 4 eps, second derivatives within 64 eps (relative, float32 and float64).
+    """
+    c_cos, switch = _series("cos_half", theta2.dtype)
+    c_sinc, _ = _series("sinc_half", theta2.dtype)
+    small = theta2 < switch
+    # Each branch kept away from the other side of the switch (see series_or_exact).
+    u, above = _clip_to_sides(theta2, switch)
+    t = jnp.sqrt(above)
     s, c = sincos(0.5 * t)
-    t4 = theta2 * theta2
-    cos_h = jnp.where(small, 1.0 - theta2 / 8.0 + t4 / 384.0, c)
-    sinc_h = jnp.where(small, 0.5 - theta2 / 48.0 + t4 / 3840.0, s / t)
+    cos_h = jnp.where(small, _horner(c_cos, u), c)
+    sinc_h = jnp.where(small, _horner(c_sinc, u), s / t)
     return cos_h, sinc_h
 
 
 def one_minus_cos_over_sq(theta2):
-    """(1 - cos theta)/theta^2 as a function of theta^2."""
+    r"""(1 - cos θ)/θ² as a function of θ².
 
-    def series(t2):
-        return 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    Taylor series below θ² = 4, 2 sin²(θ/2)/θ² above (no cancellation in the value).
+    Measured against mpmath on both sides of the switch: values within 2 eps, first
+    derivatives within 8 eps, second derivatives within 64 eps (relative).
+    """
+    coefficients, switch = _series("one_minus_cos", theta2.dtype)
 
     def exact(t2):
-        t = jnp.sqrt(t2)
-        # 2 sin^2(t/2) avoids the cancellation in 1 - cos t.
-        s = sin(0.5 * t)
+        s = sin(0.5 * jnp.sqrt(t2))
         return 2.0 * s * s / t2
 
-    return series_or_exact(theta2, series, exact)
+    return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
 
 
 def theta_minus_sin_over_cube(theta2):
-    """(theta - sin theta)/theta^3 as a function of theta^2."""
+    r"""(θ - sin θ)/θ³ as a function of θ².
 
-    def series(t2):
-        return 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
+    Taylor series below θ² = 9, where the exact form has cancelled to a few ulp.
+    Measured against mpmath on both sides of the switch: values within 2 eps, first
+    derivatives within 8 eps, second derivatives within 64 eps (relative).
+    """
+    coefficients, switch = _series("theta_minus_sin", theta2.dtype)
 
     def exact(t2):
         t = jnp.sqrt(t2)
         return (t - sin(t)) / (t2 * t)
 
-    # The exact form cancels badly much further out than the others.
-    return series_or_exact(theta2, series, exact, threshold=jnp.finfo(theta2.dtype).eps ** 0.25)
+    return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
 
 
 def atan_ratio(s2, w):
     """2 * atan2(s, w) / s for s = sqrt(s2) >= 0 and w >= 0, smooth at s = 0.
 
     This is the factor that turns the vector part of a unit quaternion with
-    scalar part `w` into a rotation vector (log on S^3).
+    scalar part `w` into a rotation vector (log on S^3). Taylor series of
+    2 atan(x)/(x w) in x² = s2/w² below x² = 0.2, `atan2` above. Measured against
+    mpmath on both sides of the switch: values within 2 eps, first derivatives
+    within 32 eps, second derivatives within 256 eps (relative; w.r.t. s2 and w).
     """
-    small = s2 < taylor_threshold(s2.dtype) * w * w
-    w_safe = jnp.where(small, w, jnp.ones_like(w))
-    s2_safe = jnp.where(small, jnp.ones_like(s2), s2)
-    # 2 atan(x)/x * (1/w) with x = s/w: 2/w (1 - x^2/3 + x^4/5).
-    x2 = s2 / (w_safe * w_safe)
-    series = 2.0 / w_safe * (1.0 - x2 / 3.0 + x2 * x2 / 5.0)
-    s = jnp.sqrt(s2_safe)
+    coefficients, switch = _series("atan", s2.dtype)
+    edge = switch * w * w
+    small = s2 < edge
+    # Each branch kept away from the other side of the switch (see series_or_exact);
+    # w = 0 (or w^2 below the smallest float) never takes the series.
+    w_safe = jnp.where(w * w > 0, w, jnp.ones_like(w))
+    x2, _ = _clip_to_sides(s2 / (w_safe * w_safe), switch)
+    series = 2.0 / w_safe * _horner(coefficients, x2)
+    s = jnp.sqrt(jnp.where(s2 < 0.5 * edge, edge, s2))
     exact = 2.0 * atan2(s, w) / s
     return jnp.where(small, series, exact)
 
@@ -718,19 +786,19 @@ def half_cot_term(theta2):
     r"""(1 - (θ/2) cot(θ/2)) / θ² = 1/θ² - (1 + cos θ) / (2 θ sin θ), as a function of θ².
 
     The θ² coefficient of the inverse SO(3) Jacobians. Series from the Bernoulli
-    expansion x cot x = 1 - x²/3 - x⁴/45 - 2x⁶/945 - ... with x = θ/2. The exact branch
-    has a pole at θ = 2π (sin(θ/2) = 0) and is finite everywhere on [0, 2π).
+    expansion x cot x = 1 - x²/3 - x⁴/45 - 2x⁶/945 - ... with x = θ/2, below θ² = 4;
+    the exact branch has a pole at θ = 2π (sin(θ/2) = 0) and is finite everywhere on
+    [0, 2π). Measured against mpmath on both sides of the switch: values within 2 eps,
+    first derivatives within 32 eps, second derivatives within 256 eps (relative).
     """
-
-    def series(t2):
-        return 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
+    coefficients, switch = _series("half_cot", theta2.dtype)
 
     def exact(t2):
         h = 0.5 * jnp.sqrt(t2)
         s, c = sincos(h)
         return (1.0 - h * c / s) / t2
 
-    return series_or_exact(theta2, series, exact)
+    return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
 
 
 def safe_reciprocal(m, scale):
