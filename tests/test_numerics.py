@@ -345,12 +345,11 @@ def test_reduction_constants():
         assert abs(float(total - nm._HALF_PI)) < 2.0 ** -(2 * np.finfo(dtype).nmant + 20)
         # The window table is 2/pi's bits.
         v = 0
-        for limb in t.table:
-            v = (v << t.limb) + int(limb)
-        two_over_pi = nm.Fraction(v, 2 ** (len(t.table) * t.limb - t.pad))
-        assert abs(two_over_pi * nm._HALF_PI - 1) < nm.Fraction(
-            1, 2 ** (len(t.table) * t.limb - t.pad - 2)
-        )
+        for word in t.table:
+            v = (v << (2 * t.limb)) + int(word)
+        nbits = len(t.table) * 2 * t.limb - t.pad
+        two_over_pi = nm.Fraction(v, 2**nbits)
+        assert abs(two_over_pi * nm._HALF_PI - 1) < nm.Fraction(1, 2 ** (nbits - 2))
     assert abs(float(nm._HALF_PI) - np.pi / 2) < 1e-16
 
 
@@ -441,14 +440,13 @@ def test_series_helpers_both_sides_of_switch(dtype):
     pts = _series_points(dtype)
     fns = [f for _, f, _, _ in SERIES.values()]
 
-    @jax.jit
-    def all_derivatives(u):
-        return [
-            (jax.vmap(f)(row), jax.vmap(jax.grad(f))(row), jax.vmap(jax.hessian(f))(row))
-            for f, row in zip(fns, u, strict=True)
-        ]
-
-    got = all_derivatives(jnp.asarray(pts))
+    # One program per helper: XLA compiles six small programs faster than one big one.
+    got = [
+        jax.jit(
+            lambda u, f=f: (jax.vmap(f)(u), jax.vmap(jax.grad(f))(u), jax.vmap(jax.hessian(f))(u))
+        )(jnp.asarray(row))
+        for f, row in zip(fns, pts, strict=True)
+    ]
     eps = float(np.finfo(dtype).eps)
     exact = _series_exact(dtype)
     for name, g, ex in zip(SERIES, got, exact, strict=True):

@@ -238,7 +238,7 @@ class _Trig:
         self.atan_up, self.atan_down = atan_up, atan_down  # the exponents of `_rescale`
         self.pieces = self._split(cw_bits, cw_exact)
         self.words = 6  # limbs in the window of 2/pi
-        self.pad = 2 * limb  # zero limbs above 2/pi's binary point
+        self.pad = 2 * limb  # zero bits above 2/pi's binary point
         self.table = self._table()
         w2 = 2 * limb
         self.half_pi_word = int(_HALF_PI * 2 ** (w2 - 1))  # floor(pi/2 2^(2 limb - 1))
@@ -257,13 +257,27 @@ class _Trig:
         return tuple(out)
 
     def _table(self):
-        limb, pad = self.limb, self.pad
-        # The window of the largest exponent ends at bit emax - bias + pad - 2 + 7 limb.
-        nbits = self.emax - self.bias + pad + (self.words + 2) * limb
-        nlimbs = -(-nbits // limb)
-        v = _TWO_OVER_PI_INT >> (_PI_BITS - (nlimbs * limb - pad))
-        mask = (1 << limb) - 1
-        return np.array([(v >> (limb * (nlimbs - 1 - i))) & mask for i in range(nlimbs)], self.uint)
+        """2/pi's bits in words of 2 limbs, with one zero word above its binary point."""
+        w2 = 2 * self.limb
+        starts = self.emax - self.bias + self.pad - 2  # the window of the largest exponent
+        self.n_index = starts // w2 + 1
+        nwords = self.n_index + 3
+        v = _TWO_OVER_PI_INT >> (_PI_BITS - (nwords * w2 - self.pad))
+        mask = (1 << w2) - 1
+        return tuple((v >> (w2 * (nwords - 1 - i))) & mask for i in range(nwords))
+
+
+def _select(index, values, dtype):
+    """values[index] for an integer array `index` and a list of constants, as a tree of
+    selects on index's bits (element-wise, so it fuses; a gather would not)."""
+    level = [jnp.asarray(v, dtype) for v in values]
+    bit = 0
+    while len(level) > 1:
+        take_hi = ((index >> bit) & 1) == 1
+        pairs = [level[i : i + 2] for i in range(0, len(level), 2)]
+        level = [jnp.where(take_hi, p[1], p[0]) if len(p) == 2 else p[0] for p in pairs]
+        bit += 1
+    return level[0]
 
 
 _TRIG = {
@@ -346,12 +360,13 @@ def _reduce_ph(x):
     m = (bits & u((1 << (t.mant - 1)) - 1)) | u(1 << (t.mant - 1))
     # The window: bits e-1 ... e-2+6 limb of 2/pi (bit j has weight 2^-j), so that
     # m window mod 2^(6 limb) is x 2/pi mod 4 in units of 2^-(6 limb - 2).
+    w2 = 2 * limb
     start = e + (t.pad - 2)
-    q = start // limb
-    sh = (start % limb).astype(u)
-    table = jnp.asarray(t.table)
-    g = [jnp.take(table, q + i, mode="clip") for i in range(words + 1)]
-    w = [((g[i] << sh) & mask) | (g[i + 1] >> (u(limb) - sh)) for i in range(words)][::-1]
+    q = start // w2
+    sh = (start % w2).astype(u)
+    g = [_select(q, t.table[i : i + t.n_index], u) for i in range(4)]
+    window = [(g[i] << sh) | (g[i + 1] >> (u(w2) - sh)) for i in range(3)]
+    w = [limb_ for ww in window for limb_ in (ww >> u(limb), ww & mask)][::-1]
     mw = [m & mask, m >> u(limb)]
     cols = [u(0)] * (words + 1)
     for a in range(2):
@@ -373,7 +388,6 @@ def _reduce_ph(x):
     flip = jnp.where(neg, mask, u(0))  # |f| = ~(f) for f < 0, to 1 unit in 2^-(6 limb - 2)
     limbs = [((top ^ u(1 << (limb - 3))) ^ flip) & frac_mask] + [zi ^ flip for zi in z[1:]]
     # Normalise: the leading 1 of |f| is within its first two words of 2 limbs.
-    w2 = 2 * limb
     word = [(limbs[2 * i] << u(limb)) | limbs[2 * i + 1] for i in range(words // 2)]
     first = word[0] != 0
     a = jnp.where(first, word[0], word[1])
@@ -398,32 +412,28 @@ def _reduce_ph(x):
     r_hi = jnp.where(small, ax, jnp.where(neg, -r_hi, r_hi))
     r_lo = jnp.where(small, 0.0, jnp.where(neg, -r_lo, r_lo))
     k = jnp.where(small, 0, k)
-    # sin(-x) = -sin x: the quadrant and the remainder change sign.
+    # sin(-x) = -sin x: the quadrant and the remainder change sign. Infinities give NaN
+    # (the Cody-Waite path, which never sees them, propagates NaN by itself).
     negx = jnp.signbit(x)
-    return jnp.where(negx, -k, k), jnp.where(negx, -r_hi, r_hi), jnp.where(negx, -r_lo, r_lo)
+    r_hi = jnp.where(jnp.isfinite(x), jnp.where(negx, -r_hi, r_hi), np.nan)
+    return jnp.where(negx, -k, k), r_hi, jnp.where(negx, -r_lo, r_lo)
 
 
 def _sincos_from(x, reduce):
     dt = x.dtype
     k, rh, rl = reduce(x)
-    r2, r2_err = _two_prod(rh, rh)
+    r2 = rh * rh
     # sin(rh + rl) = sin rh + rl cos rh; cos(rh + rl) = cos rh - rl sin rh.
     s = rh + (rh * r2 * _horner(_POLY[dt]["sin"], r2) + rl * (1.0 - 0.5 * r2))
-    # 1 - r^2/2 as w plus its exact rounding error (Kahan's trick in fdlibm's kernel_cos),
-    # with r^2's own rounding error.
+    # 1 - r^2/2 as w plus its exact rounding error (Kahan's trick in fdlibm's kernel_cos).
     hz = 0.5 * r2
     w = 1.0 - hz
-    c = w + (
-        (((1.0 - w) - hz) - 0.5 * r2_err) + (r2 * r2 * _horner(_POLY[dt]["cos"], r2) - rh * rl)
-    )
+    c = w + (((1.0 - w) - hz) + (r2 * r2 * _horner(_POLY[dt]["cos"], r2) - rh * rl))
     # The quadrant k mod 4 decides which of +-s, +-c is sin x and which is cos x.
     q = k & 3
     odd = (q & 1) == 1
     sin_x = jnp.where(odd, c, s)
     cos_x = jnp.where(odd, s, c)
-    finite = jnp.isfinite(x)
-    sin_x = jnp.where(finite, sin_x, np.nan)
-    cos_x = jnp.where(finite, cos_x, np.nan)
     # The signs as divisions by +-1 (exact): XLA counts a division as expensive, so the
     # results are stored once rather than recomputed inside each consumer's loop.
     sin_x = sin_x / jnp.where(q >= 2, -1.0, 1.0).astype(dt)
@@ -543,13 +553,17 @@ def _poly_atan2(y, x):
     big = num_s > 0.41421356237309503 * den_s
     n_hi, n_lo = _two_sum(num_s, jnp.where(big, -den_s, 0.0))
     d_hi, d_lo = _two_sum(jnp.where(big, num_s, 0.0), den_s)
-    # Each division feeds one select: XLA would store a division with several users
-    # in its own loop (it counts divisions as expensive), splitting the fusion.
-    # NaN stays NaN, den == 0 means num == 0 (or NaN: `num * 0` keeps it), inf/inf is 1.
-    bad = jnp.where(den == 0, num * 0.0, num / jnp.where(den == 0, 1.0, den))
-    u = jnp.where(ok, n_hi / d_hi, jnp.where(both_inf, 0.0, bad))
+    # One division, feeding one select: XLA stores a division with several users in a
+    # loop of its own (it counts divisions as expensive), which would split the fusion.
+    # u need not be correctly rounded: u_lo, from the exact residual, corrects it.
+    inv = jnp.where(ok, 1.0 / d_hi, 0.0)
+    # Not ok: NaN stays NaN; den == 0 means num == 0 (or NaN: `num * 0` keeps it), num/inf
+    # is 0, inf/inf is 1.
+    u = jnp.where(
+        ok, n_hi * inv, jnp.where(both_inf, 0.0, jnp.where(jnp.isnan(den), den, num * 0.0))
+    )
     p, p_err = _two_prod(u, d_hi)
-    u_lo = jnp.where(ok, (((n_hi - p) - p_err) + n_lo - u * d_lo) / d_hi, 0.0)
+    u_lo = jnp.where(ok, (((n_hi - p) - p_err) + n_lo - u * d_lo) * inv, 0.0)
     big = jnp.where(ok, big, both_inf)
     u2 = u * u
     # atan(u + u_lo) = atan u + u_lo / (1 + u^2).
