@@ -512,3 +512,13 @@ def test_series_helpers_stay_finite_far_from_the_switch(dtype):
     )(u)
     for name, v, g in zip(SERIES, vals, grads, strict=True):
         assert np.isfinite(np.asarray(v)).all() and np.isfinite(np.asarray(g)).all(), name
+
+
+def test_atan_ratio_finite_gradients_near_w_zero(dtype):
+    # A rotation by about pi: w tiny or zero, s2 = 1. The series is not selected, and its
+    # derivative in w (-2 s2 / w^3) must not overflow into the gradient.
+    s2 = jnp.asarray([1.0, 1.0, 1.0, 0.5, 1.0], dtype)
+    w = jnp.asarray([6.123234e-17, 1e-30, 0.0, 1e-10, 1e-3], dtype)
+    g = jax.jit(jax.vmap(jax.grad(nm.atan_ratio, argnums=(0, 1))))(s2, w)
+    assert np.isfinite(np.asarray(g[0])).all() and np.isfinite(np.asarray(g[1])).all()
+    np.testing.assert_allclose(nm.atan_ratio(s2[2], w[2]), np.pi, rtol=2 * np.finfo(dtype).eps)

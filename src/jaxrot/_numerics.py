@@ -786,9 +786,10 @@ def atan_ratio(s2, w):
     coefficients, switch = _series("atan", s2.dtype)
     edge = switch * w * w
     small = s2 < edge
-    # Each branch kept away from the other side of the switch (see series_or_exact);
-    # w = 0 (or w^2 below the smallest float) never takes the series.
-    w_safe = jnp.where(w * w > 0, w, jnp.ones_like(w))
+    # Each branch kept away from the other side of the switch (see series_or_exact):
+    # well above it (and at w = 0) the series sees w = 1, so that its derivative in w
+    # (-2 s2 / w^3) cannot overflow where it is not selected.
+    w_safe = jnp.where(s2 < 4 * edge, w, jnp.ones_like(w))
     x2, _ = _clip_to_sides(s2 / (w_safe * w_safe), switch)
     series = 2.0 / w_safe * _horner(coefficients, x2)
     s = jnp.sqrt(jnp.where(s2 < 0.5 * edge, edge, s2))
