@@ -241,6 +241,22 @@ def _atan2_sample(dtype):
     t = np.concatenate([np.linspace(0.40, 0.43, 60), np.linspace(0.98, 1.02, 40), [0.41421356]])
     s = rng.choice([-1, 1], (2, len(t)))
     y2, x2 = (s[0] * t).astype(dtype), (s[1] * np.ones_like(t)).astype(dtype)
+    # Ratios from 1 down to below the smallest normal number (the result is about the
+    # ratio: the switches of its computation are powers of two).
+    # Also just below 2^-(p/2), where atan t = t - t^3/3 differs from t by a third of
+    # an ulp (so that t alone, correctly rounded, is not enough), and around 2^-(p-7).
+    p = fi.nmant + 1
+    ratio = np.exp2(
+        -np.concatenate(
+            [
+                rng.uniform(0, -fi.minexp + 10, 300),
+                p / 2 + rng.uniform(0, 0.4, 200),
+                p - 7 + rng.uniform(-0.5, 0.5, 100),
+            ]
+        )
+    ) * rng.choice([-1, 1], 600)
+    x3 = np.exp(rng.uniform(-lim / 4, lim / 4, 600)) * rng.choice([-1, 1], 600)
+    y2, x2 = np.concatenate([y2, ratio * np.abs(x3)]), np.concatenate([x2, x3])
     # Tiny and subnormal pairs (their ratio is ordinary), zeros, and the largest floats.
     sub = fi.smallest_subnormal
     tiny = np.array(
@@ -263,7 +279,12 @@ def _atan2_sample(dtype):
     ).T
     y = np.concatenate([y, y2, x2 * 0.7, tiny[0], -tiny[0]]).astype(dtype)
     x = np.concatenate([x, x2, y2 * 1.3, tiny[1], tiny[1]]).astype(dtype)
-    exact = [MP.atan2(MP.mpf(float(a)), MP.mpf(float(b))) for a, b in zip(y, x, strict=True)]
+    assert len(y) == len(x)
+    # mpmath has no signed zero: atan2(-0, x) = -atan2(+0, x).
+    exact = [
+        (-1 if np.signbit(a) and a == 0 else 1) * MP.atan2(MP.mpf(float(a)), MP.mpf(float(b)))
+        for a, b in zip(y, x, strict=True)
+    ]
     return y, x, exact
 
 

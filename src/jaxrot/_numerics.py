@@ -315,14 +315,6 @@ def _halves(a):
     return hi, a - hi
 
 
-def _two_prod(a, b):
-    """p + e = a b to about 2^-2p relative (Dekker 1971; partial products exact)."""
-    p = a * b
-    ah, al = _halves(a)
-    bh, bl = _halves(b)
-    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
-
-
 def _pow2(n, dtype):
     """2^n for an integer array n in the normal range, built from its bits."""
     t = _TRIG[dtype]
@@ -553,17 +545,23 @@ def _poly_atan2(y, x):
     big = num_s > 0.41421356237309503 * den_s
     n_hi, n_lo = _two_sum(num_s, jnp.where(big, -den_s, 0.0))
     d_hi, d_lo = _two_sum(jnp.where(big, num_s, 0.0), den_s)
-    # One division, feeding one select: XLA stores a division with several users in a
+    # Each division feeds one select: XLA stores a division with several users in a
     # loop of its own (it counts divisions as expensive), which would split the fusion.
-    # u need not be correctly rounded: u_lo, from the exact residual, corrects it.
-    inv = jnp.where(ok, 1.0 / d_hi, 0.0)
     # Not ok: NaN stays NaN; den == 0 means num == 0 (or NaN: `num * 0` keeps it), num/inf
     # is 0, inf/inf is 1.
-    u = jnp.where(
-        ok, n_hi * inv, jnp.where(both_inf, 0.0, jnp.where(jnp.isnan(den), den, num * 0.0))
-    )
-    p, p_err = _two_prod(u, d_hi)
-    u_lo = jnp.where(ok, (((n_hi - p) - p_err) + n_lo - u * d_lo) * inv, 0.0)
+    u_bad = jnp.where(both_inf, 0.0, jnp.where(jnp.isnan(den), den, num * 0.0))
+    u = jnp.where(ok, n_hi / d_hi, u_bad)
+    # The residual n - u d from exact partial products (u and d_hi split in halves), to
+    # about 2^-(p/2) of itself, which is all u_lo needs. Not Dekker's n - p - (u d - p):
+    # XLA may contract n - p into an FMA, which makes p two different numbers.
+    uh, ul = _halves(u)
+    dh, dl = _halves(d_hi)
+    res = ((((n_hi - uh * dh) - uh * dl) - ul * dh) - ul * dl) + (n_lo - u * d_lo)
+    # Below 2^-(p-7), u^3/3 is under 2^-9 ulp and the division's correct rounding is all
+    # that counts; there the partial products could fall below the normal range (after
+    # `_rescale`, d >= 2^-85 in float32) and be flushed.
+    with_lo = ok & (jnp.abs(u) >= 2.0 ** -(_TRIG[dt].mant - 7))
+    u_lo = jnp.where(with_lo, res / d_hi, 0.0)
     big = jnp.where(ok, big, both_inf)
     u2 = u * u
     # atan(u + u_lo) = atan u + u_lo / (1 + u^2).
