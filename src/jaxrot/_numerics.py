@@ -132,7 +132,8 @@ def taylor_threshold(dtype) -> float:
 # XLA:CPU evaluates `sin`, `cos` and `atan2` with a scalar call per element (4-13 ns,
 # against 0.4 ns for a multiply; see benchmarks/RESULTS.md), which made them the cost of
 # every conversion that uses them. Written as polynomials of adds, multiplies and
-# selects they vectorise and fuse with their neighbours. On other platforms the native
+# selects they vectorise (atan2 fuses with its neighbours; sincos is one loop per output
+# behind the cond that picks its reduction). On other platforms the native
 # functions are fast and these ops memory-bound, so `lax.platform_dependent` keeps
 # `jnp.sin`/`jnp.cos`/`jnp.arctan2` there. Coefficients: minimax (Remez) fits of the
 # relative error by tools/fit_polynomials.py; measured errors in tests/test_numerics.py.
@@ -224,7 +225,8 @@ class _Trig:
     fixed point. The worst cases of |x 2/pi - k| over all finite inputs are 2^-29.9
     (float32, x = 16367173 2^72, found by an exhaustive search) and 2^-61.5 (float64,
     x = 6381956970095103 2^797, Muller, "Elementary Functions", 2016, table 11.1); the
-    six-limb window keeps >= 38 (float32) and >= 75 (float64) bits beyond them.
+    six-limb window leaves the fraction >= 40 (float32) and >= 75 (float64) correct
+    bits there, of which the leading 32 (64) are kept.
     """
 
     def __init__(self, dtype, uint, limb, cw_k, cw_bits, cw_exact, cw_plain, atan_up, atan_down):
@@ -479,17 +481,20 @@ def _sincos_jvp(primals, tangents):
 def sincos(x):
     """`(sin x, cos x)`, vectorised.
 
-    Within 0.8 ulp of the exact values for every finite float32 and float64 `x` (measured
-    against mpmath in tests/test_numerics.py on random, hard and extreme arguments: at
-    most 0.76 ulp in float32 and 0.78 ulp in float64 on 10^6 samples), with the same
-    relative accuracy near the zeros of sin and cos.
+    Within 0.9 ulp of the exact values for every finite float32 and float64 `x`, so also
+    relative to the value near the zeros of sin and cos (tests/test_numerics.py measures
+    against mpmath on random arguments, floats next to k pi/2 up to the largest float, the
+    worst cases of the reduction, tiny, subnormal and huge arguments). On 10^6 samples in
+    each of six magnitude ranges the largest error was 0.81 ulp, in float32 and float64.
 
-    On CPU: for |x| <= 2^15 pi/2 (float32) or 2^25 pi/2 (float64), a Cody-Waite reduction
-    and minimax polynomials; one larger element sends the array to an exact Payne-Hanek
-    reduction (a `lax.cond` on the array; under `vmap` it stays one branch for the whole
-    batch). Other platforms, and other dtypes, use `jnp.sin`/`jnp.cos`. Signed zeros and
-    subnormal arguments are kept (sin(-0) = -0); sin(+-inf) and sin(NaN) are NaN. The
-    derivatives are `cos x` and `-sin x`.
+    On CPU, for |x| <= 2^15 pi/2 (float32) or 2^25 pi/2 (float64): a Cody-Waite reduction
+    to a double-length remainder and minimax polynomials. One larger element (or an
+    infinity) sends the array to an exact Payne-Hanek reduction (a `lax.cond` on the whole
+    array; `jax.vmap(sincos)` is `sincos` of the batch, so the cond stays one branch for the
+    whole batch, and the results are the same). Other platforms, and other dtypes, use
+    `jnp.sin`/`jnp.cos`. Signed zeros and subnormal arguments are kept exactly
+    (sin(-0) = -0, sin x = x); sin and cos of +-inf and NaN are NaN. The derivatives are
+    exactly `cos x` and `-sin x`.
     """
     return _sincos(as_float(x))
 
@@ -598,10 +603,14 @@ def _atan2_jvp(primals, tangents):
 def atan2(y, x):
     """`jnp.arctan2(y, x)`, vectorised, with the same signed-zero and infinity cases.
 
-    Within 1 ulp of the exact value (measured against mpmath in tests/test_numerics.py
-    on all quadrants, ratios from 0 to inf, tiny and subnormal arguments: at most
-    0.6 ulp in float32 and float64). Arguments whose ratio is below the smallest normal
-    number give a zero of the right sign (XLA:CPU flushes subnormal results). Other
+    Within 0.75 ulp of the exact value wherever that is a normal number, for float32 and
+    float64 (tests/test_numerics.py measures against mpmath in all quadrants, on ratios
+    from 1 to below the smallest normal number and at the switches of the computation,
+    and on magnitudes from the smallest subnormal to the largest float). On 2 10^6
+    samples the largest error was 0.66 ulp (float32) and 0.68 ulp (float64). Tiny and
+    subnormal arguments are rescaled first, so that atan2(1e-310, 0) = pi/2 and
+    atan2(1e-310, -1e-310) = 3pi/4; a result below the smallest normal number is that
+    number or a zero of its sign (XLA:CPU flushes subnormal results to zero). Other
     platforms, and other dtypes, use `jnp.arctan2`. The arguments are promoted to one
     float dtype and broadcast before the custom JVP, `(x dy - y dx) / (x^2 + y^2)`.
     """
