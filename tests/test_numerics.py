@@ -392,7 +392,7 @@ SERIES = {
         lambda u: M.cos(M.sqrt(u) / 2),
         lambda u: nm.half_angle_terms(u)[0],
         4.0,
-        (2, 4, 64),
+        (4, 4, 64),
     ),
     "sinc_half": (
         lambda u: M.sin(M.sqrt(u) / 2) / M.sqrt(u),
@@ -412,7 +412,7 @@ SERIES = {
         9.0,
         (2, 8, 64),
     ),
-    "half_cot": (_half_cot, nm.half_cot_term, 4.0, (2, 32, 256)),
+    "half_cot": (_half_cot, nm.half_cot_term, 6.25, (2, 32, 128)),
     "atan_ratio": (
         lambda u: 2 * M.atan(M.sqrt(u)) / M.sqrt(u),
         lambda u: nm.atan_ratio(u, jnp.ones_like(u)),

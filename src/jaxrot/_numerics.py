@@ -703,7 +703,7 @@ def _bernoulli(n: int) -> list[Fraction]:
     return b
 
 
-_B = _bernoulli(44)
+_B = _bernoulli(54)
 _F = math.factorial
 
 # name: (k-th Taylor coefficient in u, switch u0, terms for float32 and float64)
@@ -715,7 +715,7 @@ _SERIES = {
     "one_minus_cos": (lambda k: Fraction((-1) ** k, _F(2 * k + 2)), 4.0, (9, 13)),
     "theta_minus_sin": (lambda k: Fraction((-1) ** k, _F(2 * k + 3)), 9.0, (10, 14)),
     # (1 - (t/2) cot(t/2))/t^2 = sum_k |B_{2k+2}| u^k / (2k+2)!  (x cot x's Bernoulli series)
-    "half_cot": (lambda k: abs(_B[2 * k + 2]) / _F(2 * k + 2), 4.0, (12, 21)),
+    "half_cot": (lambda k: abs(_B[2 * k + 2]) / _F(2 * k + 2), 6.25, (15, 26)),
     # atan(x)/x in u = x^2
     "atan": (lambda k: Fraction((-1) ** k, 2 * k + 1), 0.2, (16, 28)),
 }
@@ -734,8 +734,9 @@ def half_angle_terms(theta2):
     vector factor of exp on S³, from one `sincos`.
 
     Taylor series below θ² = 4, `sincos(θ/2)` above. Measured against mpmath on both sides
-    of the switch (tests/test_numerics.py): values within 2 eps, first derivatives
-    within 4 eps, second derivatives within 64 eps (relative, float32 and float64).
+    of the switch (tests/test_numerics.py): values within 4 eps (cos(θ/2) loses a few eps
+    to its own condition as θ nears π), first derivatives within 4 eps, second
+    derivatives within 64 eps (relative, float32 and float64).
     """
     c_cos, switch = _series("cos_half", theta2.dtype)
     c_sinc, _ = _series("sinc_half", theta2.dtype)
@@ -808,10 +809,10 @@ def half_cot_term(theta2):
     r"""(1 - (θ/2) cot(θ/2)) / θ² = 1/θ² - (1 + cos θ) / (2 θ sin θ), as a function of θ².
 
     The θ² coefficient of the inverse SO(3) Jacobians. Series from the Bernoulli
-    expansion x cot x = 1 - x²/3 - x⁴/45 - 2x⁶/945 - ... with x = θ/2, below θ² = 4;
+    expansion x cot x = 1 - x²/3 - x⁴/45 - 2x⁶/945 - ... with x = θ/2, below θ² = 6.25;
     the exact branch has a pole at θ = 2π (sin(θ/2) = 0) and is finite everywhere on
     [0, 2π). Measured against mpmath on both sides of the switch: values within 2 eps,
-    first derivatives within 32 eps, second derivatives within 256 eps (relative).
+    first derivatives within 32 eps, second derivatives within 128 eps (relative).
     """
     coefficients, switch = _series("half_cot", theta2.dtype)
 
