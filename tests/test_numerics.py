@@ -3,10 +3,11 @@ mpmath.
 
 sincos and atan2 replace `jnp.sin`, `jnp.cos` and `jnp.arctan2` everywhere in the library,
 so they are held to the exact values: true ulp errors (the error divided by the spacing of
-floats at the exact value) on random, hard (near multiples of pi/2, the worst cases of the
-reduction, the Cody-Waite bound) and extreme (tiny, subnormal, huge) arguments, the IEEE
-special values, and their derivatives. The series helpers are checked in value and first
-and second derivatives just below and just above their switch.
+floats at the exact value) on random, hard (near multiples of pi/2, the worst case of the
+reduction, the Cody-Waite bound) and extreme (tiny, subnormal) arguments, the IEEE special
+values, and their derivatives. Beyond the Cody-Waite bound sincos is jnp.sin/jnp.cos.
+The series helpers are checked in value and first and second derivatives just below and
+just above their switch.
 """
 
 import functools
@@ -47,7 +48,8 @@ def _ulp_errors(got, exact, dtype):
 
 # Worst cases of |x 2/pi - k| over all finite floats: float32 by an exhaustive search over
 # all float32 (the first is the global worst case, the third the worst below the
-# Cody-Waite bound), float64 from Muller, "Elementary Functions" (2016), table 11.1.
+# Cody-Waite bound), float64 from Muller, "Elementary Functions" (2016), table 11.1. Those
+# beyond the bound check the fallback to jnp.sin/jnp.cos.
 HARD = {
     np.float32: [
         16367173 * 2.0**72,
@@ -94,40 +96,43 @@ def _sincos_sample(dtype):
 
 @functools.cache
 def _sincos_exact(dtype):
-    in_range, beyond = _sincos_sample(dtype)
-    xs = np.concatenate([in_range, beyond])
-    return [MP.sin(MP.mpf(float(x))) for x in xs], [MP.cos(MP.mpf(float(x))) for x in xs]
+    in_range, _ = _sincos_sample(dtype)
+    return [MP.sin(MP.mpf(float(x))) for x in in_range], [
+        MP.cos(MP.mpf(float(x))) for x in in_range
+    ]
 
 
 def test_sincos_ulp_error(dtype):
-    # Within the bound the Cody-Waite path runs; an array with one element beyond it runs
-    # the Payne-Hanek path for every element, so the whole sample checks that path too.
-    in_range, beyond = _sincos_sample(dtype)
+    in_range, _ = _sincos_sample(dtype)
     es, ec = _sincos_exact(dtype)
-    f = jax.jit(nm.sincos)
-    s1, c1 = f(jnp.asarray(in_range))
-    s2, c2 = f(jnp.asarray(np.concatenate([in_range, beyond])))
-    assert s1.dtype == c1.dtype == dtype
-    n = len(in_range)
+    s, c = jax.jit(nm.sincos)(jnp.asarray(in_range))
+    assert s.dtype == c.dtype == dtype
     worst = {
-        "cw sin": _ulp_errors(np.asarray(s1), es[:n], dtype).max(),
-        "cw cos": _ulp_errors(np.asarray(c1), ec[:n], dtype).max(),
-        "ph sin": _ulp_errors(np.asarray(s2), es, dtype).max(),
-        "ph cos": _ulp_errors(np.asarray(c2), ec, dtype).max(),
+        "sin": _ulp_errors(np.asarray(s), es, dtype).max(),
+        "cos": _ulp_errors(np.asarray(c), ec, dtype).max(),
     }
     assert max(worst.values()) <= SINCOS_ULP, worst
 
 
+def test_sincos_beyond_the_bound_is_jnp(dtype):
+    # One element beyond the Cody-Waite bound sends the whole array to jnp.sin/jnp.cos
+    # (with sin x = x kept for tiny x, as on the polynomial path).
+    in_range, beyond = _sincos_sample(dtype)
+    x = jnp.asarray(np.concatenate([in_range, beyond]))
+    s, c = jax.jit(nm.sincos)(x)
+    tiny = np.abs(np.asarray(x)) < 2.0 ** -(np.finfo(dtype).nmant // 2 + 1)
+    np.testing.assert_array_equal(np.asarray(s), np.where(tiny, x, jnp.sin(x)))
+    np.testing.assert_array_equal(np.asarray(c), np.asarray(jnp.cos(x)))
+
+
 def test_sincos_relative_error_near_zeros(dtype):
     # Near k pi/2 the result is small, and the error must be small relative to it: an
-    # absolute error of one eps would be 2^30 ulp at the worst float32 case.
+    # absolute error of one eps would be 2^28 ulp at the worst float32 case.
     eps = float(np.finfo(dtype).eps)
-    in_range, beyond = _sincos_sample(dtype)
-    xs = np.concatenate([in_range, beyond])
+    in_range, _ = _sincos_sample(dtype)
     es, ec = _sincos_exact(dtype)
-    s, c = jax.jit(nm.sincos)(jnp.asarray(xs))
-    s_in, c_in = jax.jit(nm.sincos)(jnp.asarray(in_range))
-    for got, exact in ((s, es), (c, ec), (s_in, es), (c_in, ec)):
+    s, c = jax.jit(nm.sincos)(jnp.asarray(in_range))
+    for got, exact in ((s, es), (c, ec)):
         got = np.asarray(got)
         small = [i for i in range(len(got)) if abs(exact[i]) < 1e-3]
         assert len(small) > 100
@@ -138,7 +143,7 @@ def test_sincos_relative_error_near_zeros(dtype):
 def test_sincos_special_values(dtype):
     sub = float(np.finfo(dtype).smallest_subnormal)
     x = jnp.asarray([0.0, -0.0, sub * 3, -sub, 1e-30, np.nan, np.inf, -np.inf], dtype)
-    # Without the infinities the Cody-Waite path runs, with them the Payne-Hanek path.
+    # Without the infinities the Cody-Waite path runs, with them jnp.sin/jnp.cos.
     for arr in (x[:6], x):
         s, c = (np.asarray(v) for v in nm.sincos(arr))
         assert s[0] == 0 and not np.signbit(s[0])
@@ -224,8 +229,11 @@ def test_other_platforms_use_native_functions():
         assert "stablehlo.atan2" in text2
         for t in (text, text2):
             assert "bitcast_convert" not in t and "stablehlo.multiply" not in t
+    # On CPU the polynomial (and, behind the cond, the jnp.sin fallback beyond the bound).
     cpu = jax.jit(nm.sincos).trace(x).lower(lowering_platforms=("cpu",)).as_text()
-    assert "stablehlo.sine" not in cpu and "bitcast_convert" in cpu
+    assert "stablehlo.multiply" in cpu and "stablehlo.round_nearest_even" in cpu
+    cpu2 = jax.jit(nm.atan2).trace(x, x).lower(lowering_platforms=("cpu",)).as_text()
+    assert "stablehlo.atan2" not in cpu2 and "bitcast_convert" in cpu2
 
 
 @functools.cache
@@ -364,13 +372,6 @@ def test_reduction_constants():
             assert scaled.denominator == 1 and scaled < 2**bits, (dtype, i, p)
         total = sum(nm.Fraction(p) for p in t.pieces)
         assert abs(float(total - nm._HALF_PI)) < 2.0 ** -(2 * np.finfo(dtype).nmant + 20)
-        # The window table is 2/pi's bits.
-        v = 0
-        for word in t.table:
-            v = (v << (2 * t.limb)) + int(word)
-        nbits = len(t.table) * 2 * t.limb - t.pad
-        two_over_pi = nm.Fraction(v, 2**nbits)
-        assert abs(two_over_pi * nm._HALF_PI - 1) < nm.Fraction(1, 2 ** (nbits - 2))
     assert abs(float(nm._HALF_PI) - np.pi / 2) < 1e-16
 
 

@@ -205,45 +205,35 @@ def _pi_fixed(bits: int) -> int:
     return (16 * atan_inv(5) - 4 * atan_inv(239)) >> 32
 
 
-_PI_BITS = 1400
+_PI_BITS = 200
 _PI_INT = _pi_fixed(_PI_BITS)
 _HALF_PI = Fraction(_PI_INT, 2 ** (_PI_BITS + 1))
-_TWO_OVER_PI_INT = (1 << (2 * _PI_BITS + 1)) // _PI_INT  # floor(2/pi 2^_PI_BITS)
 
 
 class _Trig:
-    """Per-dtype constants of the reductions.
+    """Per-dtype constants of the reduction and of `_rescale`.
 
     Cody & Waite (1980): x - k pi/2 with pi/2 split into `cw_exact` pieces of
     `cw_bits` bits (so that k c is exact for |k| < 2^cw_k) and a last full-precision
     piece; valid for |x| <= `bound`. The first `cw_plain` subtractions are exact
     because the pieces' ulps are no finer than x's; the others carry their rounding
-    error (TwoSum), so that r comes out as hi + lo to about 2^-(2 p) relative.
-
-    Payne & Hanek (1983) for larger |x|: the bits of 2/pi that matter for x's exponent,
-    multiplied by x's integer significand in `limb`-bit pieces, give x 2/pi mod 4 in
-    fixed point. The worst cases of |x 2/pi - k| over all finite inputs are 2^-29.9
-    (float32, x = 16367173 2^72, found by an exhaustive search) and 2^-61.5 (float64,
-    x = 6381956970095103 2^797, Muller, "Elementary Functions", 2016, table 11.1); the
-    six-limb window leaves the fraction >= 40 (float32) and >= 75 (float64) correct
-    bits there, of which the leading 32 (64) are kept.
+    error (TwoSum), so that r comes out as hi + lo to about 2^-(2 p) relative. The
+    pieces reach 2^-(cw_exact cw_bits + p) (72 bits in float32, 161 in float64): k times
+    the rest stays below 2^-28 of |r| at the worst case within the bound, |x 2/pi - k| =
+    2^-28.5 (float32, x = 16573937 2^-16, by an exhaustive search over all float32), and
+    below 2^-70 of it for float64, whose worst case over all floats is 2^-61.5 (Muller,
+    "Elementary Functions", 2016, table 11.1).
     """
 
-    def __init__(self, dtype, uint, limb, cw_k, cw_bits, cw_exact, cw_plain, atan_up, atan_down):
+    def __init__(self, dtype, uint, cw_k, cw_bits, cw_exact, cw_plain, atan_up, atan_down):
         fi = np.finfo(dtype)
-        self.dtype, self.uint, self.limb = np.dtype(dtype), uint, limb
+        self.dtype, self.uint = np.dtype(dtype), uint
         self.mant = fi.nmant + 1
         self.bias = fi.maxexp - 1 + fi.nmant  # x = m 2^(E - bias), m the integer significand
-        self.emax = 2 * (fi.maxexp - 1)  # the largest finite biased exponent
         self.bound = float(2.0 ** (cw_k - 1) * (np.pi / 2))
         self.cw_plain = cw_plain
         self.atan_up, self.atan_down = atan_up, atan_down  # the exponents of `_rescale`
         self.pieces = self._split(cw_bits, cw_exact)
-        self.words = 6  # limbs in the window of 2/pi
-        self.pad = 2 * limb  # zero bits above 2/pi's binary point
-        self.table = self._table()
-        w2 = 2 * limb
-        self.half_pi_word = int(_HALF_PI * 2 ** (w2 - 1))  # floor(pi/2 2^(2 limb - 1))
 
     def _split(self, bits, pieces):
         # Piece i holds the bits of pi/2 (in [1, 2)) of weights 2^-(i bits) .. 2^-((i + 1)
@@ -258,33 +248,10 @@ class _Trig:
         out.append(float(self.dtype.type(float(_HALF_PI - head))))
         return tuple(out)
 
-    def _table(self):
-        """2/pi's bits in words of 2 limbs, with one zero word above its binary point."""
-        w2 = 2 * self.limb
-        starts = self.emax - self.bias + self.pad - 2  # the window of the largest exponent
-        self.n_index = starts // w2 + 1
-        nwords = self.n_index + 3
-        v = _TWO_OVER_PI_INT >> (_PI_BITS - (nwords * w2 - self.pad))
-        mask = (1 << w2) - 1
-        return tuple((v >> (w2 * (nwords - 1 - i))) & mask for i in range(nwords))
-
-
-def _select(index, values, dtype):
-    """values[index] for an integer array `index` and a list of constants, as a tree of
-    selects on index's bits (element-wise, so it fuses; a gather would not)."""
-    level = [jnp.asarray(v, dtype) for v in values]
-    bit = 0
-    while len(level) > 1:
-        take_hi = ((index >> bit) & 1) == 1
-        pairs = [level[i : i + 2] for i in range(0, len(level), 2)]
-        level = [jnp.where(take_hi, p[1], p[0]) if len(p) == 2 else p[0] for p in pairs]
-        bit += 1
-    return level[0]
-
 
 _TRIG = {
-    np.dtype(np.float32): _Trig(np.float32, np.uint32, 16, 16, 8, 6, 3, 64, 32),
-    np.dtype(np.float64): _Trig(np.float64, np.uint64, 32, 26, 27, 4, 2, 600, 256),
+    np.dtype(np.float32): _Trig(np.float32, np.uint32, 16, 8, 6, 3, 64, 32),
+    np.dtype(np.float64): _Trig(np.float64, np.uint64, 26, 27, 4, 2, 600, 256),
 }
 
 
@@ -317,13 +284,6 @@ def _halves(a):
     return hi, a - hi
 
 
-def _pow2(n, dtype):
-    """2^n for an integer array n in the normal range, built from its bits."""
-    t = _TRIG[dtype]
-    biased = (n + (t.bias - t.mant + 1)).astype(t.uint)
-    return lax.bitcast_convert_type(biased << t.uint(t.mant - 1), dtype)
-
-
 def _reduce_cw(x):
     """k, r_hi, r_lo with x = k pi/2 + r_hi + r_lo and |r| <~ pi/4, for |x| <= bound."""
     t = _TRIG[x.dtype]
@@ -341,81 +301,9 @@ def _reduce_cw(x):
     return k.astype(jnp.int32), r, lo
 
 
-def _reduce_ph(x):
-    """k, r_hi, r_lo as `_reduce_cw`, for every finite x (Payne & Hanek 1983)."""
-    t = _TRIG[x.dtype]
-    u, limb, words = t.uint, t.limb, t.words
-    mask = u((1 << limb) - 1)
-    ax = jnp.abs(x)
-    bits = lax.bitcast_convert_type(ax, u)
-    # |x| = m 2^e. Exponents below pi/4's are clamped: the identity r = x serves them.
-    e_min = -t.mant - 1
-    e = jnp.clip((bits >> u(t.mant - 1)).astype(jnp.int32) - t.bias, e_min, t.emax - t.bias)
-    m = (bits & u((1 << (t.mant - 1)) - 1)) | u(1 << (t.mant - 1))
-    # The window: bits e-1 ... e-2+6 limb of 2/pi (bit j has weight 2^-j), so that
-    # m window mod 2^(6 limb) is x 2/pi mod 4 in units of 2^-(6 limb - 2).
-    w2 = 2 * limb
-    start = e + (t.pad - 2)
-    q = start // w2
-    sh = (start % w2).astype(u)
-    g = [_select(q, t.table[i : i + t.n_index], u) for i in range(4)]
-    window = [(g[i] << sh) | (g[i + 1] >> (u(w2) - sh)) for i in range(3)]
-    w = [limb_ for ww in window for limb_ in (ww >> u(limb), ww & mask)][::-1]
-    mw = [m & mask, m >> u(limb)]
-    cols = [u(0)] * (words + 1)
-    for a in range(2):
-        for b in range(words - a):
-            p = mw[a] * w[b]
-            cols[a + b] = cols[a + b] + (p & mask)
-            cols[a + b + 1] = cols[a + b + 1] + (p >> u(limb))
-    z, carry = [], u(0)
-    for i in range(words):
-        v = cols[i] + carry
-        z.append(v & mask)
-        carry = v >> u(limb)
-    z = z[::-1]  # most significant first; its top two bits are the quadrant
-    # Round to the nearest quadrant: add a half, then f = fraction - 1/2 in [-1/2, 1/2).
-    top = (z[0] + u(1 << (limb - 3))) & mask
-    k = (top >> u(limb - 2)).astype(jnp.int32)
-    frac_mask = u((1 << (limb - 2)) - 1)
-    neg = (top & u(1 << (limb - 3))) == 0
-    flip = jnp.where(neg, mask, u(0))  # |f| = ~(f) for f < 0, to 1 unit in 2^-(6 limb - 2)
-    limbs = [((top ^ u(1 << (limb - 3))) ^ flip) & frac_mask] + [zi ^ flip for zi in z[1:]]
-    # Normalise: the leading 1 of |f| is within its first two words of 2 limbs.
-    word = [(limbs[2 * i] << u(limb)) | limbs[2 * i + 1] for i in range(words // 2)]
-    first = word[0] != 0
-    a = jnp.where(first, word[0], word[1])
-    b = jnp.where(first, word[1], word[2])
-    n = lax.clz(a).astype(jnp.int32)
-    top_word = (a << n.astype(u)) | (b >> (u(w2) - n.astype(u)))
-    shift = n + jnp.where(first, 0, w2)
-    # |r| = |f| pi/2 = top_word P 2^(2 - shift - 2 w2 + 1), P = floor(pi/2 2^(w2 - 1)).
-    big_p = t.half_pi_word
-    p1, p0 = u(big_p >> limb), u(big_p & ((1 << limb) - 1))
-    a1, a0 = top_word >> u(limb), top_word & mask
-    a0p0, a1p0, a0p1 = a0 * p0, a1 * p0, a0 * p1
-    mid = (a0p0 >> u(limb)) + (a1p0 & mask) + (a0p1 & mask)
-    hi = a1 * p1 + (a1p0 >> u(limb)) + (a0p1 >> u(limb)) + (mid >> u(limb))
-    lo = ((mid & mask) << u(limb)) | (a0p0 & mask)
-    d = w2 - t.mant
-    r_hi = (hi >> u(d)).astype(x.dtype)
-    r_lo = (((hi & u((1 << d) - 1)) << u(t.mant - d)) | (lo >> u(w2 - t.mant + d))).astype(x.dtype)
-    scale = d - w2 + 3 - shift
-    r_hi, r_lo = _fast_two_sum(r_hi * _pow2(scale, x.dtype), r_lo * _pow2(scale - t.mant, x.dtype))
-    small = ax <= np.pi / 4
-    r_hi = jnp.where(small, ax, jnp.where(neg, -r_hi, r_hi))
-    r_lo = jnp.where(small, 0.0, jnp.where(neg, -r_lo, r_lo))
-    k = jnp.where(small, 0, k)
-    # sin(-x) = -sin x: the quadrant and the remainder change sign. Infinities give NaN
-    # (the Cody-Waite path, which never sees them, propagates NaN by itself).
-    negx = jnp.signbit(x)
-    r_hi = jnp.where(jnp.isfinite(x), jnp.where(negx, -r_hi, r_hi), np.nan)
-    return jnp.where(negx, -k, k), r_hi, jnp.where(negx, -r_lo, r_lo)
-
-
-def _sincos_from(x, reduce):
+def _sincos_from(x):
     dt = x.dtype
-    k, rh, rl = reduce(x)
+    k, rh, rl = _reduce_cw(x)
     r2 = rh * rh
     # sin(rh + rl) = sin rh + rl cos rh; cos(rh + rl) = cos rh - rl sin rh.
     s = rh + (rh * r2 * _horner(_POLY[dt]["sin"], r2) + rl * (1.0 - 0.5 * r2))
@@ -434,19 +322,28 @@ def _sincos_from(x, reduce):
     cos_x = cos_x / jnp.where((q == 1) | (q == 2), -1.0, 1.0).astype(dt)
     # sin x rounds to x below 2^-(p/2): selecting x keeps -0 and subnormals exactly,
     # which any arithmetic (the division above included) flushes to zero on XLA:CPU.
-    sin_x = jnp.where(jnp.abs(x) < 2.0 ** -(_TRIG[dt].mant // 2), x, sin_x)
+    sin_x = jnp.where(_tiny(x), x, sin_x)
     return sin_x, cos_x
+
+
+def _tiny(x):
+    """|x| < 2^-(p/2), where sin x rounds to x."""
+    return jnp.abs(x) < 2.0 ** -(_TRIG[x.dtype].mant // 2)
+
+
+def _sincos_libm(x):
+    # sin x = x selected for tiny x, as on the polynomial path (XLA:CPU flushes subnormals).
+    return jnp.where(_tiny(x), x, jnp.sin(x)), jnp.cos(x)
 
 
 @jax.custom_batching.custom_vmap
 def _sincos_cpu(x):
-    # One element beyond the Cody-Waite bound sends the array to the Payne-Hanek path
-    # (exact for all x, four times the work). NaN compares False and stays on the fast
-    # path, which returns NaN for it.
+    # One element beyond the Cody-Waite bound (or an infinity) sends the array to
+    # jnp.sin/jnp.cos. NaN compares False and stays on the fast path, which returns NaN
+    # for it. (An exact Payne-Hanek reduction, branch-free, was tried instead: it
+    # doubled the compile time of every op that uses sincos.)
     big = jnp.any(jnp.abs(x) > _TRIG[x.dtype].bound)
-    return lax.cond(
-        big, lambda x: _sincos_from(x, _reduce_ph), lambda x: _sincos_from(x, _reduce_cw), x
-    )
+    return lax.cond(big, _sincos_libm, _sincos_from, x)
 
 
 @_sincos_cpu.def_vmap
