@@ -340,8 +340,9 @@ def _sincos_libm(x):
 def _sincos_cpu(x):
     # One element beyond the Cody-Waite bound (or an infinity) sends the array to
     # jnp.sin/jnp.cos. NaN compares False and stays on the fast path, which returns NaN
-    # for it. (An exact Payne-Hanek reduction, branch-free, was tried instead: it
-    # doubled the compile time of every op that uses sincos.)
+    # for it. (A branch-free Payne-Hanek reduction exact for all x was tried instead:
+    # computed for every element it made the common case 3-4 times slower, behind the
+    # cond it doubled the compile time of every op that uses sincos.)
     big = jnp.any(jnp.abs(x) > _TRIG[x.dtype].bound)
     return lax.cond(big, _sincos_libm, _sincos_from, x)
 
@@ -378,20 +379,20 @@ def _sincos_jvp(primals, tangents):
 def sincos(x):
     """`(sin x, cos x)`, vectorised.
 
-    Within 0.9 ulp of the exact values for every finite float32 and float64 `x`, so also
-    relative to the value near the zeros of sin and cos (tests/test_numerics.py measures
-    against mpmath on random arguments, floats next to k pi/2 up to the largest float, the
-    worst cases of the reduction, tiny, subnormal and huge arguments). On 10^6 samples in
-    each of six magnitude ranges the largest error was 0.81 ulp, in float32 and float64.
-
     On CPU, for |x| <= 2^15 pi/2 (float32) or 2^25 pi/2 (float64): a Cody-Waite reduction
-    to a double-length remainder and minimax polynomials. One larger element (or an
-    infinity) sends the array to an exact Payne-Hanek reduction (a `lax.cond` on the whole
-    array; `jax.vmap(sincos)` is `sincos` of the batch, so the cond stays one branch for the
-    whole batch, and the results are the same). Other platforms, and other dtypes, use
-    `jnp.sin`/`jnp.cos`. Signed zeros and subnormal arguments are kept exactly
-    (sin(-0) = -0, sin x = x); sin and cos of +-inf and NaN are NaN. The derivatives are
-    exactly `cos x` and `-sin x`.
+    to a double-length remainder and minimax polynomials, within 0.9 ulp of the exact
+    values, so also relative to the value near the zeros of sin and cos
+    (tests/test_numerics.py measures against mpmath on random arguments, floats next to
+    k pi/2, the worst case of the reduction, the bound, tiny and subnormal arguments). On
+    10^6 samples in each of four magnitude ranges up to the bound the largest error was
+    0.81 ulp, in float32 and float64.
+
+    One element beyond the bound (or an infinity) sends the array to `jnp.sin`/`jnp.cos`
+    (a `lax.cond` on the whole array; `jax.vmap(sincos)` is `sincos` of the batch, so the
+    cond stays one branch for the whole batch, and the results are the same). Other
+    platforms, and other dtypes, use `jnp.sin`/`jnp.cos`. On CPU signed zeros and
+    subnormal arguments are kept exactly (sin(-0) = -0, sin x = x for tiny x); sin and
+    cos of +-inf and NaN are NaN. The derivatives are exactly `cos x` and `-sin x`.
     """
     return _sincos(as_float(x))
 
