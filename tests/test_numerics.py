@@ -462,11 +462,12 @@ def test_series_helpers_both_sides_of_switch(dtype):
     pts = _series_points(dtype)
     fns = [f for _, f, _, _ in SERIES.values()]
 
-    # One program per helper: XLA compiles six small programs faster than one big one.
+    # One program per helper (XLA compiles six small programs faster than one big one),
+    # with u = 0 appended to the points.
     got = [
         jax.jit(
             lambda u, f=f: (jax.vmap(f)(u), jax.vmap(jax.grad(f))(u), jax.vmap(jax.hessian(f))(u))
-        )(jnp.asarray(row))
+        )(jnp.asarray(np.append(row, 0.0).astype(dtype)))
         for f, row in zip(fns, pts, strict=True)
     ]
     eps = float(np.finfo(dtype).eps)
@@ -474,7 +475,7 @@ def test_series_helpers_both_sides_of_switch(dtype):
     for name, g, ex in zip(SERIES, got, exact, strict=True):
         bounds = SERIES[name][3]
         for d in range(3):
-            vals = np.asarray(g[d])
+            vals = np.asarray(g[d])[:-1]
             rel = np.array(
                 [
                     float(abs(M.mpf(float(v)) - e) / abs(e)) / eps
@@ -488,9 +489,7 @@ def test_series_helpers_both_sides_of_switch(dtype):
             jump = abs(float(vals[8]) - float(vals[7])) / abs(float(ex[d][8])) / eps
             assert jump <= 2 * bounds[d] + 2, (name, "jump", d, jump)
         # At 0 the series gives the Taylor coefficients f(0), f'(0), f''(0)/2.
-        f = fns[list(SERIES).index(name)]
-        zero = jnp.zeros((), dtype)
-        vals0 = [float(f(zero)), float(jax.grad(f)(zero)), float(jax.hessian(f)(zero)) / 2]
+        vals0 = [float(g[0][-1]), float(g[1][-1]), float(g[2][-1]) / 2]
         np.testing.assert_allclose(vals0, [float(c) for c in AT_ZERO[name]], rtol=2 * eps)
 
 
