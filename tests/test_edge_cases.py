@@ -25,13 +25,16 @@ def test_scaled_quaternions_keep_their_rotation(dtype, scale):
     "dtype, scale",
     [(jnp.float64, 1e160), (jnp.float64, 1e-170), (jnp.float32, 1e20), (jnp.float32, 1e-25)],
 )
-def test_quaternions_whose_norm_over_or_underflows_give_nan(dtype, scale):
-    """|q|² is not representable: NaN, never the identity (2/inf = 0) or a zero vector."""
+def test_quaternions_whose_norm_over_or_underflows_keep_their_rotation(dtype, scale):
+    """|q|² is not representable, q is: scaled before squaring, it is the same rotation
+    (never NaN, the identity from 2/inf = 0, or a zero vector). The whole class, every
+    dtype and scale, is in test_scale_invariance.py."""
     q = jnp.asarray([0.0, 0.0, 0.0, scale], dtype)
-    assert np.all(np.isnan(jaxrot.quat_to_matrix(q)))
-    assert np.all(np.isnan(jaxrot.quat_normalize(q)))
-    assert np.all(np.isnan(jaxrot.quat_rotate(q, jnp.ones(3, dtype))))
-    assert np.all(np.isnan(jaxrot.quat_to_euler(q)))
+    np.testing.assert_allclose(jaxrot.quat_to_matrix(q), HALF_TURN_Z, atol=1e-6)
+    np.testing.assert_allclose(jaxrot.quat_normalize(q), [0.0, 0.0, 0.0, 1.0], atol=1e-6)
+    np.testing.assert_allclose(jaxrot.quat_rotate(q, jnp.ones(3, dtype)), [-1, -1, 1], atol=1e-6)
+    R = jaxrot.euler_to_matrix(jaxrot.quat_to_euler(q), "xyz")
+    np.testing.assert_allclose(R, HALF_TURN_Z, atol=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -2,22 +2,29 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._numerics import (
     check_broadcast,
     common_float,
+    compute_dtype,
+    eps,
     float_input,
     guarded,
-    half_angle_terms,
+    half_angle_terms_wide,
+    nan_without_direction,
     safe_atan2,
-    safe_norm,
+    safe_sqrt,
+    scale_for_squares,
     sincos,
 )
 from ._quaternion import (
     _canonical,
     _exp_unit,
+    _first_nonzero_sign,
     _log_unit,
     _normalize,
     matrix_from_quat_parts,
@@ -29,14 +36,20 @@ _IDENTITY_AXIS = (1.0, 0.0, 0.0)
 
 
 def _unit_axis_and_angle(fn: str, axis, angle, degrees: bool):
-    """Checked, promoted inputs: the axis normalised (zero gives NaN), the angle in radians."""
+    """Checked, promoted inputs: the axis normalised (zero, inf and NaN give NaN), the angle
+    in radians, both in the compute dtype; and the dtype of the result."""
     axis = float_input(fn, "axis", axis, (3,))
     angle = float_input(fn, "angle", angle)
     check_broadcast(fn, ("axis", "angle"), axis.shape[:-1], angle.shape)
     axis, angle = common_float(axis, angle)
+    dtype = axis.dtype
+    angle = angle.astype(compute_dtype(dtype))
     if degrees:
         angle = jnp.deg2rad(angle)
-    return axis / jnp.sqrt(jnp.sum(axis * axis, -1, keepdims=True)), angle
+    # Scaled by a power of two before squaring: any finite non-zero length works.
+    u, n2, _, _ = scale_for_squares(axis)
+    n = nan_without_direction(n2, jnp.sqrt(n2))
+    return jnp.stack([c / n for c in u], -1), angle, dtype
 
 
 def _rodrigues(c, s, one_minus_c, r):
@@ -66,7 +79,9 @@ def axis_angle_to_matrix(
     \qquad R(\mathbf r, \alpha) = R(-\mathbf r, -\alpha).$$
 
     Counter-clockwise (right-handed) about $\mathbf r$, active. The axis is normalised
-    first, so any non-zero length works; a zero axis gives NaN.
+    first (scaled by a power of two before squaring), so any finite non-zero length works,
+    `axis_angle_to_matrix(s * r, a) == axis_angle_to_matrix(r, a)` for $s > 0$; a zero
+    axis gives NaN, and so does one with an infinite (or NaN) component.
 
     **Arguments:**
 
@@ -78,13 +93,13 @@ def axis_angle_to_matrix(
 
     Rotation matrices, shape `(..., 3, 3)`.
     """
-    r, angle = _unit_axis_and_angle("axis_angle_to_matrix", axis, angle, degrees)
+    r, angle, dtype = _unit_axis_and_angle("axis_angle_to_matrix", axis, angle, degrees)
     r, angle = jnp.broadcast_arrays(r, angle[..., None])
     angle = angle[..., 0]
     # One sincos of the half angle: sin a = 2 s c, cos a = 1 - 2 s², 1 - cos a = 2 s².
     s, c = sincos(0.5 * angle)
     vers = 2.0 * s * s
-    return _rodrigues(1.0 - vers, 2.0 * s * c, vers, r)
+    return _rodrigues(1.0 - vers, 2.0 * s * c, vers, r).astype(dtype)
 
 
 def axis_angle_to_quat(
@@ -99,7 +114,8 @@ def axis_angle_to_quat(
     \qquad \mathbf r = \text{axis} / |\text{axis}|,$$
 
     then canonicalised ($w \ge 0$). `quat_to_matrix(axis_angle_to_quat(r, a)) ==
-    axis_angle_to_matrix(r, a)`. A zero axis gives NaN.
+    axis_angle_to_matrix(r, a)`. Any finite non-zero axis length works (as in
+    [`jaxrot.axis_angle_to_matrix`][]); a zero, infinite or NaN axis gives NaN.
 
     **Arguments:**
 
@@ -111,13 +127,13 @@ def axis_angle_to_quat(
 
     Canonical unit quaternions, shape `(..., 4)`.
     """
-    r, angle = _unit_axis_and_angle("axis_angle_to_quat", axis, angle, degrees)
+    r, angle, dtype = _unit_axis_and_angle("axis_angle_to_quat", axis, angle, degrees)
     half = 0.5 * angle[..., None]
     r, half = jnp.broadcast_arrays(r, half)
     # A zero (or NaN) axis has no direction: the whole quaternion is NaN, not just its vector.
     s, c = sincos(half)
     w = jnp.where(jnp.isnan(r[..., :1]), jnp.nan, c[..., :1])
-    return _canonical(jnp.concatenate([w, s * r], -1))
+    return _canonical(jnp.concatenate([w, s * r], -1)).astype(dtype)
 
 
 def quat_to_axis_angle(
@@ -128,8 +144,13 @@ def quat_to_axis_angle(
     With $q$ normalised and canonicalised ($w \ge 0$):
     $\alpha = 2\operatorname{atan2}(|\mathbf q|, q_0)$ and $\mathbf r = \mathbf q / |\mathbf q|$,
     so that `axis_angle_to_quat(*quat_to_axis_angle(q)) == quat_canonicalize(q / |q|)`.
-    At the identity the axis is `(1, 0, 0)`. At a half-turn ($\alpha = \pi$) the axis has
-    its first non-zero component positive. The zero quaternion gives NaN.
+    At the identity the axis is `(1, 0, 0)`. Half-turns: where $q_0 \le 2\varepsilon
+    |\mathbf q|$ ($\varepsilon$ the dtype's epsilon; the angle is then within 2 ulp of
+    $\pi$) the angle returned is exactly $\pi$ rounded to the dtype, and the axis has its
+    first non-zero component positive; every other angle returned is below that $\pi$.
+    `q` and `q / |q|` are scaled by powers of two before squaring, so any finite non-zero
+    scale of `q`, and any size of its vector part (however near the identity), works. The
+    zero quaternion gives NaN, and so does one with an infinite (or NaN) component.
 
     **Arguments:**
 
@@ -141,18 +162,33 @@ def quat_to_axis_angle(
     A tuple `(axis, angle)`: unit axes, shape `(..., 3)`, and angles, shape `(...)`.
     """
     q = float_input("quat_to_axis_angle", "q", q, (4,))
+    return _quat_to_axis_angle(q.astype(compute_dtype(q.dtype)), q.dtype, degrees)
+
+
+def _quat_to_axis_angle(q, dtype, degrees):
+    """quat_to_axis_angle for q in its compute dtype, with the result in `dtype`."""
     q = _canonical(_normalize(q))
-    v = q[..., 1:]
-    s = safe_norm(v)
-    angle = 2.0 * safe_atan2(s, q[..., 0])
-    pos = (s > 0)[..., None]
+    w = q[..., 0]
+    # |v| may be tiny next to w (near the identity): scaled before squaring, and scaled back.
+    u, n2, _, p_inv = scale_for_squares(q[..., 1:])
+    n = safe_sqrt(n2)
+    s = n * p_inv
+    angle = 2.0 * safe_atan2(s, w)
+    pos = (n2 > 0)[..., None]
     e1 = jnp.asarray(_IDENTITY_AXIS, q.dtype)
-    axis = guarded(pos, lambda n: v / n, s[..., None], e1)
+    axis = guarded(pos, lambda n: jnp.stack(u, -1) / n, n[..., None], e1)
     # NaN input must stay NaN, not fall back to the identity axis.
-    axis = jnp.where(jnp.isnan(s)[..., None], jnp.nan, axis)
+    axis = jnp.where(jnp.isnan(w)[..., None], jnp.nan, axis)
+    # Within 2 ulp of a half-turn, the angle is π (rounded to `dtype`; the gradient is kept)
+    # and the axis canonical. Every angle outside rounds to below π.
+    half = w <= (2.0 * eps(dtype)) * s
+    pi = float(np.asarray(np.pi, dtype))
+    angle = jnp.where(half, angle + jax.lax.stop_gradient(pi - angle), angle)
+    sign = _first_nonzero_sign(axis[..., 0], axis[..., 1], axis[..., 2])
+    axis = jnp.where(half[..., None], axis * sign[..., None], axis)
     if degrees:
         angle = jnp.rad2deg(angle)
-    return axis, angle
+    return axis.astype(dtype), angle.astype(dtype)
 
 
 def matrix_to_axis_angle(
@@ -161,7 +197,9 @@ def matrix_to_axis_angle(
     r"""The axis and angle of rotation matrices, with the angle in $[0, \pi]$.
 
     `axis_angle_to_matrix(*matrix_to_axis_angle(R)) == R`. At the identity the axis is
-    `(1, 0, 0)`; at a half-turn the axis has its first non-zero component positive.
+    `(1, 0, 0)`. At a half-turn, including a rounded one whose quaternion has $q_0$ within
+    $2\varepsilon$ of 0, the angle is exactly $\pi$ rounded to the dtype and the axis has
+    its first non-zero component positive (as in [`jaxrot.quat_to_axis_angle`][]).
     Computed through [`jaxrot.matrix_to_quat`][], which is accurate on every branch.
 
     **Arguments:**
@@ -174,7 +212,7 @@ def matrix_to_axis_angle(
     A tuple `(axis, angle)`: unit axes, shape `(..., 3)`, and angles, shape `(...)`.
     """
     R = float_input("matrix_to_axis_angle", "R", R, (3, 3))
-    return quat_to_axis_angle(matrix_to_quat(R), degrees=degrees)
+    return _quat_to_axis_angle(matrix_to_quat(R.astype(compute_dtype(R.dtype))), R.dtype, degrees)
 
 
 def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
@@ -185,7 +223,10 @@ def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 
 
     equal to `axis_angle_to_matrix(v / |v|, |v|)`, and `rotvec_to_matrix(0) == I`. The
     coefficients switch to Taylor series in $\theta^2$ near 0, so first and second
-    derivatives are finite at $v = 0$ (where $\partial R/\partial v_i = S_{e_i}$).
+    derivatives are finite at $v = 0$ (where $\partial R/\partial v_i = S_{e_i}$). Every
+    finite `v` gives a rotation: where $\theta^2$ would overflow, `v` is scaled by a power
+    of two first and the angle is $\theta$ itself (up to the largest finite $|v|$);
+    where $\theta^2$ underflows the series is exact. Infinite or NaN components give NaN.
 
     **Arguments:**
 
@@ -196,13 +237,11 @@ def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 
     Rotation matrices, shape `(..., 3, 3)`.
     """
     v = float_input("rotvec_to_matrix", "v", v, (3,))
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    # Written out: XLA:CPU runs jnp.sum over a length-3 axis as a separate, slower kernel.
-    t2 = x * x + y * y + z * z
     # Through the unit quaternion (cos(θ/2), sin(θ/2)/θ v): the same matrix from one sincos
     # of the half angle, instead of sin θ and sin(θ/2). R = I + 2 w S_u + 2 S_u².
-    w, k = half_angle_terms(t2)
-    return matrix_from_quat_parts(w, k * x, k * y, k * z, 2.0)
+    # v is scaled by a power of two where θ² would overflow (see half_angle_terms_wide).
+    w, k, (x, y, z) = half_angle_terms_wide(v)
+    return matrix_from_quat_parts(w, k * x, k * y, k * z, 2.0).astype(v.dtype)
 
 
 def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
@@ -211,7 +250,8 @@ def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
     $$q = \Big(\cos\tfrac\theta2,\ \frac{\sin(\theta/2)}{\theta}\, v\Big), \qquad \theta = |v|,$$
 
     canonicalised ($w \ge 0$, which matters for $|v| > \pi$). Taylor series near 0 keep
-    first and second derivatives finite at $v = 0$.
+    first and second derivatives finite at $v = 0$. Every finite `v` works, as in
+    [`jaxrot.rotvec_to_matrix`][]; infinite or NaN components give NaN.
 
     **Arguments:**
 
@@ -222,7 +262,7 @@ def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
     Canonical unit quaternions, shape `(..., 4)`.
     """
     v = float_input("rotvec_to_quat", "v", v, (3,))
-    return _canonical(_exp_unit(v))
+    return _canonical(_exp_unit(v)).astype(v.dtype)
 
 
 def quat_to_rotvec(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
@@ -232,7 +272,13 @@ def quat_to_rotvec(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
     $v = 2\operatorname{atan2}(|\mathbf q|, q_0)\, \mathbf q / |\mathbf q|$, so
     `rotvec_to_quat(quat_to_rotvec(q)) == quat_canonicalize(q / |q|)`. Uses a series near
     the identity: the gradient there is finite ($\partial v / \partial \mathbf q = 2 I$ at
-    $q = 1$). The zero quaternion gives NaN.
+    $q = 1$). $|v| \le \pi$ holds for the returned floats: their exact Euclidean norm is at
+    most $\pi$ rounded to the dtype (within $16\varepsilon$ of $\pi$, $4\varepsilon$ in half
+    precision, the vector is shortened by up to $4\varepsilon$, relatively, to keep it so;
+    $\varepsilon$ the dtype's epsilon). At a half-turn ($q_0 \le 2\varepsilon |\mathbf q|$, as in
+    [`jaxrot.quat_to_axis_angle`][]) the vector has its first non-zero component positive.
+    Any finite non-zero scale of `q` works (scaled by a power of two before squaring); the
+    zero quaternion gives NaN, and so does one with an infinite (or NaN) component.
 
     **Arguments:**
 
@@ -243,15 +289,19 @@ def quat_to_rotvec(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
     Rotation vectors, shape `(..., 3)`.
     """
     q = float_input("quat_to_rotvec", "q", q, (4,))
-    return _log_unit(_canonical(_normalize(q)))
+    dtype = q.dtype
+    q = _canonical(_normalize(q.astype(compute_dtype(dtype))))
+    return _log_unit(q, dtype).astype(dtype)
 
 
 def matrix_to_rotvec(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
     r"""The rotation vector (log map) of rotation matrices, with $|v| \in [0, \pi]$.
 
-    `rotvec_to_matrix(matrix_to_rotvec(R)) == R`; at a half-turn the vector has its first
-    non-zero component positive. Computed through [`jaxrot.matrix_to_quat`][] (accurate at
-    every angle, including near $\pi$) and the series-safe log on $S^3$.
+    `rotvec_to_matrix(matrix_to_rotvec(R)) == R`; at a half-turn (a rounded one included,
+    as in [`jaxrot.matrix_to_axis_angle`][]) the vector has its first non-zero component
+    positive, and the exact norm of the returned floats is at most $\pi$ rounded to the
+    dtype (see [`jaxrot.quat_to_rotvec`][]). Computed through [`jaxrot.matrix_to_quat`][]
+    (accurate at every angle, including near $\pi$) and the series-safe log on $S^3$.
 
     **Arguments:**
 
@@ -262,4 +312,5 @@ def matrix_to_rotvec(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 
     Rotation vectors, shape `(..., 3)`.
     """
     R = float_input("matrix_to_rotvec", "R", R, (3, 3))
-    return _log_unit(matrix_to_quat(R))
+    dtype = R.dtype
+    return _log_unit(matrix_to_quat(R.astype(compute_dtype(dtype))), dtype).astype(dtype)

@@ -610,6 +610,95 @@ def safe_sqrt(x):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), x * 0)
 
 
+# Scaling before squaring: |x|^2 over- or underflows long before x does (float32: |x| above
+# 1.8e19 or below 1e-19), and a squared norm of inf or 0 turns a good direction into NaN, 0
+# or a wrong rotation. One test on |x|^2, which the common case passes, and outside it a
+# multiply by a power of two: exact, and cheap enough for the hot conversions (a scale read
+# off the exponent bits, or computed from max |x_i|, costs 15-70% there: measured).
+
+
+def _square_window(dtype):
+    """(W, p_big, p_small): |x|^2 is used as it is in [2^-2W, 2^2W]; above, x is scaled by
+    p_big, below by p_small, which land every finite |x| (down to the smallest subnormal)
+    back inside. W = 50 (float32) or 498 (float64)."""
+    fi = jnp.finfo(dtype)
+    w = (int(fi.maxexp) - 1) // 2 - 13
+    return w, 2.0 ** (w - int(fi.maxexp) - 1), 2.0 ** (-w - int(fi.minexp) + int(fi.nmant))
+
+
+def _sum_sq(xs):
+    # Written out: XLA:CPU runs jnp.sum over a length-3 or 4 axis as a separate, slow kernel.
+    acc = xs[0] * xs[0]
+    for x in xs[1:]:
+        acc = acc + x * x
+    return acc
+
+
+def scale_for_squares(x, *, small: bool = True):
+    """The components of rows `x` (last axis) times a power of two `p` per row, so that
+    |p x|^2 neither over- nor underflows.
+
+    Returns `(u, n2, p, p_inv)`: `u`, a tuple of the components of `p * x` (exact),
+    `n2 = |u|^2`, `p` and `1/p`. `p = 1` where |x|^2 lies in [2^-2W, 2^2W] (2^±100 in
+    float32, 2^±996 in float64), and elsewhere |u| lands in that range, for every finite
+    x from the largest down to the smallest normal numbers (and subnormal ones, where the
+    backend does not read them as 0 as XLA:CPU does). With `small=False` only rows above
+    the range are scaled. Float16 and bfloat16 are computed (and returned) in float32,
+    where their squares always fit. Rows without a direction have `n2` 0 (all zero, as a
+    row of subnormals is on XLA:CPU), inf (an infinite component) or NaN: see
+    `nan_without_direction`.
+    """
+    x = x.astype(compute_dtype(x.dtype))
+    dt = x.dtype
+    w, p_big, p_small = _square_window(dt)
+    xs = tuple(x[..., i] for i in range(x.shape[-1]))
+    n2 = _sum_sq(xs)
+    big = n2 > 2.0 ** (2 * w)
+    p, p_inv = (jnp.where(big, c, 1.0) for c in (p_big, 1.0 / p_big))
+    if small:
+        tiny = n2 < 2.0 ** (-2 * w)
+        p, p_inv = jnp.where(tiny, p_small, p), jnp.where(tiny, 1.0 / p_small, p_inv)
+    p, p_inv = p.astype(dt), p_inv.astype(dt)
+    u = tuple(a * p for a in xs)
+    return u, _sum_sq(u), p, p_inv
+
+
+def nan_without_direction(n2, value):
+    """`value` (a function of n2 = |u|^2 from `scale_for_squares`), NaN where the row has
+    no direction: n2 is 0 or inf (or NaN). Applied to the function of n2 rather than to n2
+    itself, which XLA:CPU then fuses into one loop with the rest."""
+    return jnp.where((n2 == 0) | jnp.isinf(n2), jnp.nan, value)
+
+
+def half_angle_terms_wide(v):
+    """`half_angle_terms` for rotation vectors `v` (last axis 3) of any finite size.
+
+    Returns `(cos(θ/2), k, u)` with θ = |v|: `u` the components of v, times a power of two
+    where θ² would overflow (`scale_for_squares(v, small=False)`), and `k u` the vector
+    part sin(θ/2) v/θ of exp on S^3 (so k = sin(θ/2)/θ where v is not scaled, which is
+    `half_angle_terms`). A θ² that underflows needs no scaling: the series takes it.
+    """
+    v = v.astype(compute_dtype(v.dtype))
+    dt = v.dtype
+    w, p_big, _ = _square_window(dt)
+    xs = tuple(v[..., i] for i in range(v.shape[-1]))
+    t2 = _sum_sq(xs)
+    big = t2 > 2.0 ** (2 * w)
+    small = t2 < taylor_threshold(dt)
+    scaled = tuple(a * jnp.asarray(p_big, dt) for a in xs)
+    # r = |u|: θ itself where v is not scaled. Selects between expressions of v, rather
+    # than of the selected u, keep XLA:CPU from storing intermediates.
+    r = jnp.sqrt(jnp.where(big, _sum_sq(scaled), jnp.where(small, 1.0, t2)))
+    # θ/2 directly: θ itself overflows for the largest v.
+    s, c = sincos(r * jnp.where(big, jnp.asarray(0.5 / p_big, dt), jnp.asarray(0.5, dt)))
+    t2 = jnp.where(small, t2, 0.0)
+    t4 = t2 * t2
+    cos_h = jnp.where(small, 1.0 - t2 / 8.0 + t4 / 384.0, c)
+    k = jnp.where(small, 0.5 - t2 / 48.0 + t4 / 3840.0, s / r)
+    u = tuple(jnp.where(big, a, b) for a, b in zip(scaled, xs, strict=True))
+    return cos_h, k, u
+
+
 def safe_atan2(y, x):
     """atan2 whose gradient at (0, 0) is 0 instead of NaN; atan2(0, 0) = 0."""
     zero = (x == 0) & (y == 0)

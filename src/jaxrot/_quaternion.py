@@ -12,10 +12,16 @@ from ._numerics import (
     check_broadcast,
     check_shape,
     common_float,
+    compute_dtype,
+    eps,
     float_input,
     half_angle_terms,
+    half_angle_terms_wide,
+    nan_without_direction,
     safe_atan2,
     safe_norm,
+    safe_sqrt,
+    scale_for_squares,
 )
 
 
@@ -86,17 +92,18 @@ def _conj(q):
     return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
 
 
-def _inv_sq_norm(w, x, y, z):
-    """2 / |q|², NaN where |q|² is 0 or overflows (|q| > 1e154 in float64, 1e19 in
-    float32): there 2/inf = 0 would silently give the identity."""
-    n2 = w * w + x * x + y * y + z * z
-    return jnp.where(jnp.isinf(n2) | (n2 == 0), jnp.nan, 2.0 / n2)
-
-
 def _normalize(q):
-    # Zero has no direction: NaN on purpose; so does a norm that under- or overflows.
-    n2 = jnp.sum(q * q, axis=-1, keepdims=True)
-    return jnp.where(jnp.isinf(n2) | (n2 == 0), jnp.nan, q / jnp.sqrt(n2))
+    """q / |q| in q's dtype, for every finite non-zero q: scaled by a power of two before
+    squaring. Zero, inf and NaN have no direction and give NaN."""
+    u, n2, _, _ = scale_for_squares(q)
+    n = nan_without_direction(n2, jnp.sqrt(n2))
+    return jnp.stack([c / n for c in u], -1).astype(q.dtype)
+
+
+def _first_nonzero_sign(x, y, z):
+    """+-1: the sign of the first non-zero of x, y, z (+1 if all are zero)."""
+    s = jnp.where(x != 0, jnp.sign(x), jnp.where(y != 0, jnp.sign(y), jnp.sign(z)))
+    return jnp.where(s == 0, 1.0, s)
 
 
 def _canonical(q):
@@ -158,7 +165,9 @@ def quat_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
 def quat_norm(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch"]:
     r"""The norm $|q| = \sqrt{q_0^2 + q_1^2 + q_2^2 + q_3^2}$ of quaternions `(w, x, y, z)`.
 
-    Its gradient at $q = 0$ is 0 rather than NaN.
+    Its gradient at $q = 0$ is 0 rather than NaN. `q` is scaled by a power of two before
+    squaring, so the norm is right wherever it is representable (`quat_norm(s * q) ==
+    |s| * quat_norm(q)`), even where $|q|^2$ would over- or underflow.
 
     **Arguments:**
 
@@ -168,13 +177,18 @@ def quat_norm(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch"]:
 
     Norms, shape `(...)`.
     """
-    return safe_norm(_quat("quat_norm", "q", q))
+    q = _quat("quat_norm", "q", q)
+    _, n2, _, p_inv = scale_for_squares(q)
+    return (safe_sqrt(n2) * p_inv).astype(q.dtype)
 
 
 def quat_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     r"""The unit quaternion $q / |q|$, the same rotation as $q$ ($q \cong s q$ for $s \ne 0$).
 
-    The zero quaternion has no direction and gives NaN.
+    `quat_normalize(s * q) == sign(s) * quat_normalize(q)` for every $s \ne 0$ with $s q$
+    finite: `q` is scaled by a power of two before squaring, so no $|q|^2$ over- or
+    underflows. The zero quaternion has no direction and gives NaN, and so does one with
+    an infinite (or NaN) component.
 
     **Arguments:**
 
@@ -191,7 +205,13 @@ def quat_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
 def quat_inverse(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     r"""The inverse $q^{-1} = q^* / |q|^2$, so that $q q^{-1} = q^{-1} q = 1$.
 
-    $(r q)^{-1} = q^{-1} r^{-1}$. The zero quaternion has no inverse and gives NaN.
+    $(r q)^{-1} = q^{-1} r^{-1}$. `q` is scaled by a power of two before squaring, so the
+    result is $q^* / |q|^2$ to rounding wherever that is representable, however large or
+    small $|q|^2$ itself is. Where a component of the true inverse is beyond the largest
+    finite number it is $\pm\infty$; where it is below the smallest normal number it
+    underflows (to a subnormal, or to 0 on backends that flush subnormal results, such as
+    XLA:CPU). The zero quaternion has no inverse and gives NaN, and so does one with an
+    infinite (or NaN) component.
 
     **Arguments:**
 
@@ -202,7 +222,11 @@ def quat_inverse(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     Shape `(..., 4)`.
     """
     q = _quat("quat_inverse", "q", q)
-    return _conj(q) / jnp.sum(q * q, axis=-1, keepdims=True)
+    u, n2, p, _ = scale_for_squares(q)
+    # q^-1 = conj(u) p / |u|^2; divided first, so that only the final product can round.
+    n2 = nan_without_direction(n2, n2)
+    inv = [(c / n2) * p for c in (u[0], -u[1], -u[2], -u[3])]
+    return jnp.stack(inv, -1).astype(q.dtype)
 
 
 def quat_identity(shape: tuple[int, ...] = (), dtype=None) -> Float[Array, "*shape 4"]:
@@ -287,8 +311,10 @@ def quat_rotate(
     R(q)\, v = v + \frac{2}{|q|^2}\big(q_0\, \mathbf q \times v
     + \mathbf q \times (\mathbf q \times v)\big),$$
 
-    so `quat_rotate(q, v) == quat_to_matrix(q) @ v`; non-unit `q` is allowed
-    (its norm cancels) and the zero quaternion gives NaN.
+    so `quat_rotate(q, v) == quat_to_matrix(q) @ v`; non-unit `q` is allowed (its norm
+    cancels: `quat_rotate(s * q, v) == quat_rotate(q, v)` for every $s \ne 0$ with $s q$
+    finite, as `q` is scaled by a power of two before squaring). The zero quaternion gives
+    NaN, and so does one with an infinite (or NaN) component.
 
     **Arguments:**
 
@@ -303,16 +329,21 @@ def quat_rotate(
     v = float_input("quat_rotate", "v", v, (3,))
     check_broadcast("quat_rotate", ("q", "v"), q.shape[:-1], v.shape[:-1])
     q, v = common_float(q, v)
+    dtype = q.dtype
+    v = v.astype(compute_dtype(dtype))
     # Component-wise: XLA:CPU turns a sum over a length-4 axis into a separate, slow
     # reduction kernel, and fuses explicit arithmetic into one loop.
-    w, x, y, z = _parts(q)
+    (w, x, y, z), n2, _, _ = scale_for_squares(q)
     v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
-    s = _inv_sq_norm(w, x, y, z)
-    c0, c1, c2 = y * v2 - z * v1, z * v0 - x * v2, x * v1 - y * v0  # u x v
-    d0 = w * c0 + (y * c2 - z * c1)  # w (u x v) + u x (u x v)
+    s = nan_without_direction(n2, 2.0 / n2)
+    # With a = s u: s (w u x v + u x (u x v)) = w (a x v) + u x (a x v), whose terms are
+    # of the size of v whatever the size of u.
+    a0, a1, a2 = s * x, s * y, s * z
+    c0, c1, c2 = a1 * v2 - a2 * v1, a2 * v0 - a0 * v2, a0 * v1 - a1 * v0  # a x v
+    d0 = w * c0 + (y * c2 - z * c1)  # w (a x v) + u x (a x v)
     d1 = w * c1 + (z * c0 - x * c2)
     d2 = w * c2 + (x * c1 - y * c0)
-    return jnp.stack([v0 + s * d0, v1 + s * d1, v2 + s * d2], -1)
+    return jnp.stack([v0 + d0, v1 + d1, v2 + d2], -1).astype(dtype)
 
 
 def matrix_from_quat_parts(w, x, y, z, s):
@@ -342,8 +373,9 @@ def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"
 
     Active: `quat_to_matrix(q) @ v` is the vector part of $q (0, v) q^{-1}$. Because of
     the $1/|q|^2$, `q` and `s * q` give the same matrix for any $s \ne 0$ (so `q` and `-q`
-    do: the double cover); the zero quaternion gives NaN, and so does a `q` whose $|q|^2$
-    overflows the dtype.
+    do: the double cover), also where $|s q|^2$ would over- or underflow: `q` is scaled by
+    a power of two before squaring. The zero quaternion gives NaN, and so does one with an
+    infinite (or NaN) component.
 
     **Arguments:**
 
@@ -354,8 +386,9 @@ def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"
     Rotation matrices, shape `(..., 3, 3)`.
     """
     q = _quat("quat_to_matrix", "q", q)
-    w, x, y, z = _parts(q)
-    return matrix_from_quat_parts(w, x, y, z, _inv_sq_norm(w, x, y, z))
+    (w, x, y, z), n2, _, _ = scale_for_squares(q)
+    s = nan_without_direction(n2, 2.0 / n2)
+    return matrix_from_quat_parts(w, x, y, z, s).astype(q.dtype)
 
 
 def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"]:
@@ -458,18 +491,36 @@ def quat_from_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return jnp.concatenate([q[..., 3:], q[..., :3]], -1)
 
 
-def _log_unit(q):
-    """Rotation vector of a unit quaternion with w >= 0 (no checks)."""
-    w, v = q[..., 0], q[..., 1:]
-    s2 = jnp.sum(v * v, axis=-1)
-    return v * atan_ratio(s2, w)[..., None]
+def _log_unit(q, dtype):
+    """Rotation vector of a unit quaternion with w >= 0 (no checks), for a result in
+    `dtype` (q may be in a wider compute dtype); returned in q's dtype.
+
+    |v| <= π holds for the returned floats once rounded to `dtype` (computed exactly, with
+    π rounded to `dtype`), and at a half-turn v has its first non-zero component positive.
+    """
+    w, x, y, z = _parts(q)
+    s2 = x * x + y * y + z * z
+    k = atan_ratio(s2, w)
+    e = eps(dtype)
+    # Within 2 ulp of a half-turn (w <= 2 eps |v|, which holds wherever the angle rounds to
+    # π) the sign is the canonical one, as for the axis in quat_to_axis_angle.
+    half = w <= (2.0 * e) * jnp.sqrt(s2)
+    # Near it, the products round |v| up to 2.75 eps above the angle 2 atan2(|v|, w) <= π,
+    # which matters within 4.3 eps of π (w <= 4.3 eps |v|): there a shrink by 4 eps keeps
+    # |v| <= π. A half dtype is computed in float32, whose angle is at most 0.32 of its
+    # eps above its π; rounding adds half an eps: 1.5 eps within 1.3 eps of π suffice.
+    native = jnp.dtype(dtype) == q.dtype
+    shrink, band = (1.0 - 4.0 * e, 8.0 * e) if native else (1.0 - 1.5 * e, 2.0 * e)
+    near = w * w <= (band * band) * s2
+    k = k * jnp.where(near, shrink, 1.0) * jnp.where(half, _first_nonzero_sign(x, y, z), 1.0)
+    return q[..., 1:] * k[..., None]
 
 
 def _exp_unit(v):
-    """Unit quaternion of a rotation vector (no checks)."""
-    t2 = jnp.sum(v * v, axis=-1)
-    w, k = half_angle_terms(t2)
-    return jnp.concatenate([w[..., None], v * k[..., None]], -1)
+    """Unit quaternion of a rotation vector (no checks), in v's compute dtype; any finite
+    |v| works (scaled before squaring), a huge angle included."""
+    w, k, u = half_angle_terms_wide(v)
+    return jnp.stack([w] + [c * k for c in u], -1)
 
 
 def quat_slerp(
@@ -485,7 +536,9 @@ def quat_slerp(
     The rotation angle from $q_0$ grows linearly in $t$. Inputs are normalised first;
     `t` may lie outside $[0, 1]$ (extrapolation). `slerp(q0, q1, 0) == q0 / |q0|`; the
     result is not canonicalised, so that it is continuous in `t`. Gradients are finite
-    for $q_0 = q_1$.
+    for $q_0 = q_1$. `q0` and `q1` are scaled by powers of two before squaring, so
+    `quat_slerp(s0 * q0, s1 * q1, t) == quat_slerp(q0, q1, t)` for all finite
+    $s_0, s_1 > 0$, however large or small; zero, infinite or NaN quaternions give NaN.
 
     **Arguments:**
 
@@ -502,14 +555,18 @@ def quat_slerp(
     t = float_input("quat_slerp", "t", t)
     check_broadcast("quat_slerp", ("q0", "q1", "t"), q0.shape[:-1], q1.shape[:-1], t.shape)
     q0, q1, t = common_float(q0, q1, t)
+    dtype = q0.dtype
+    t = t.astype(compute_dtype(dtype))
+    # Scaled by powers of two (the result is normalised), so that no |q|^2 over- or
+    # underflows.
+    (a0, a1, a2, a3), n2a, _, _ = scale_for_squares(q0)
+    (b0, b1, b2, b3), n2b, _, _ = scale_for_squares(q1)
     # With unit a = q0/|q0|, b = ±q1/|q1| and d = a* b = (d0, dv): a exp(t log d) = a (c, m dv)
     # = c a + m (b - d0 a), since a (0, dv) = a (a* b - d0) = b - d0 a. So the result is
-    # alpha q0 + beta q1 with two scalars per rotation: one pass over q0 and q1, no
-    # quaternion products or intermediate arrays of quaternions.
-    a0, a1, a2, a3 = _parts(q0)
-    b0, b1, b2, b3 = _parts(q1)
-    na = 1.0 / jnp.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
-    nb = 1.0 / jnp.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3)
+    # alpha q0 + beta q1 (here the scaled a, b) with two scalars per rotation: one pass over
+    # q0 and q1, no quaternion products or intermediate arrays of quaternions.
+    na = nan_without_direction(n2a, 1.0 / jnp.sqrt(n2a))
+    nb = nan_without_direction(n2b, 1.0 / jnp.sqrt(n2b))
     nab = na * nb
     d0 = (a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3) * nab
     d1 = (a0 * b1 - b0 * a1 - (a2 * b3 - a3 * b2)) * nab
@@ -524,7 +581,8 @@ def quat_slerp(
     m = k * sinc_h
     alpha = (cos_h - m * d0) * na
     beta = m * sign * nb
-    return alpha[..., None] * q0 + beta[..., None] * q1
+    qa, qb = jnp.stack([a0, a1, a2, a3], -1), jnp.stack([b0, b1, b2, b3], -1)
+    return (alpha[..., None] * qa + beta[..., None] * qb).astype(dtype)
 
 
 def quat_random(

@@ -1,0 +1,445 @@
+"""Scale invariance and the half-turn conventions, on the returned floats.
+
+Every function that normalises a quaternion or a vector gives for `s * x` what it gives
+for `x`, for `s = ±2^k` over the whole exponent range of each dtype (float16, bfloat16,
+float32, float64), the subnormal numbers and the largest finite ones included: the inputs
+are small integers over 8, so that `s * x` is exact in every dtype, and each result is
+compared with the library's own result for `x` in the same dtype, bit for bit (a scaling
+by a power of two commutes with every rounding). One exception is the platform's: a
+backend that reads subnormal operands as 0 (XLA:CPU, for float32, float64 and bfloat16)
+sees a subnormal component as 0, so there the expected result is that of `x` with those
+components zeroed, and NaN where nothing is left (as for the zero quaternion).
+
+All cases of one dtype run as one batch through one compiled program.
+"""
+
+from fractions import Fraction
+
+import jax
+import jax.numpy as jnp
+import mpmath
+import numpy as np
+import pytest
+from conftest import fast_jit
+
+import jaxrot
+
+DTYPES = (np.float16, jnp.bfloat16, np.float32, np.float64)
+DTYPE_IDS = ("float16", "bfloat16", "float32", "float64")
+
+# Integer components over 8: exact in every dtype (bfloat16 holds 8 significant bits), from
+# the same size to 96 times apart, so that a scale puts some components below the normal
+# range while others stay above it.
+BASE_Q = (
+    np.array(
+        [
+            [8, 0, 0, 0],
+            [0, 8, 0, 0],
+            [0, 0, 0, -8],
+            [3, -4, 12, 5],
+            [1, 1, 1, 1],
+            [-2, 3, -5, 7],
+            [0, 6, -1, 2],
+            [7, 0, 0, -7],
+            [96, -1, 3, 0],
+            [1, 96, 0, -2],
+        ],
+        dtype=np.float64,
+    )
+    / 8
+)
+BASE_V = np.array([[3, -4, 12], [1, 1, 1], [0, 0, -8], [96, -1, 3], [0, 5, 2]], np.float64) / 8
+
+
+def _flushes(dtype) -> bool:
+    """Whether jaxrot's arithmetic reads subnormal numbers of `dtype` as 0 here: half
+    precision is computed in float32, which holds every float16 subnormal as a normal
+    number but not a bfloat16 one."""
+    compute = jnp.float32 if jnp.dtype(dtype).itemsize < 4 else dtype
+    tiny = jnp.asarray(jnp.finfo(dtype).smallest_subnormal, dtype)
+    return bool(jax.jit(lambda x: x.astype(compute) * 2 == 0)(tiny))
+
+
+def _exponents(dtype, base):
+    """Every k for which 2^k * base is exact and finite: from where the smallest component
+    is the smallest subnormal to where the largest is in the top binade."""
+    fi = jnp.finfo(dtype)
+    nz = np.abs(base[base != 0])
+    lo = int(fi.minexp) - int(fi.nmant) - int(np.floor(np.log2(nz.min())))
+    hi = int(fi.maxexp) - 1 - int(np.floor(np.log2(nz.max())))
+    return np.arange(lo, hi + 1)
+
+
+def _scaled_rows(dtype, base):
+    """(x, base rows, k, sign): x = sign 2^k base for every k and base row, plus rows of
+    the largest finite numbers and of the smallest subnormal."""
+    ks = _exponents(dtype, base)
+    k, j = (a.ravel() for a in np.meshgrid(ks, np.arange(len(base)), indexing="ij"))
+    sign = np.where(k % 2 == 0, 1.0, -1.0)
+    b = base[j]
+    x = sign[:, None] * np.ldexp(b, k[:, None])
+    fi = jnp.finfo(dtype)
+    big, sub = float(fi.max), float(fi.smallest_subnormal)
+    n = base.shape[1]
+    extreme = np.zeros((4, n))
+    extreme[0, 0] = big
+    extreme[1, :2] = [big, -big]
+    extreme[2, 0] = sub
+    extreme[3, :2] = [-sub, sub]
+    x = np.concatenate([x, extreme])
+    # Their "base": the same rows scaled (exactly) to the middle of the range.
+    top, bottom = int(fi.maxexp) - 1, int(fi.minexp) - int(fi.nmant)
+    ext_k = np.array([top, top, bottom, bottom])
+    b = np.concatenate([b, np.ldexp(np.abs(extreme), -ext_k[:, None]) * np.sign(extreme)])
+    k = np.concatenate([k, ext_k])
+    sign = np.concatenate([sign, np.ones(4)])
+    assert np.all(np.asarray(x.astype(dtype), np.float64) == x), "inputs must be exact"
+    return x, b, k, sign
+
+
+def _reference_input(x, b, sign, dtype):
+    """sign * b with the components zeroed that the backend reads as 0 in x."""
+    ref = sign[:, None] * b
+    if _flushes(dtype):
+        ref = np.where(np.abs(x) < float(jnp.finfo(dtype).tiny), 0.0, ref)
+    return ref
+
+
+def _compute(dtype):
+    return np.float32 if jnp.dtype(dtype).itemsize < 4 else dtype
+
+
+def _round_like_backend(y, dtype):
+    """float64 values as the backend leaves them in `dtype`: rounded, subnormal results
+    flushed to 0 where it flushes."""
+    out = np.asarray(np.asarray(y, np.float64).astype(dtype), np.float64)
+    if _flushes(dtype):
+        out = np.where(np.abs(out) < float(jnp.finfo(dtype).tiny), 0.0 * out, out)
+    return out
+
+
+# Functions of the rotation alone, which -q leaves alone too (the others are compared with
+# their value at sign(s) q).
+SIGN_BLIND = (
+    "quat_to_matrix",
+    "quat_rotate",
+    "quat_distance",
+    "quat_to_rotvec",
+    "quat_to_axis_angle.axis",
+    "quat_to_axis_angle.angle",
+    "quat_norm",
+)
+
+
+def _quat_functions(q, r, v, t, angle, q_pos):
+    """Every function of a quaternion whose value must not depend on its scale; `q_pos`
+    is q with the sign of the scale dropped (slerp's promise is for positive scales)."""
+    axis, ang = jaxrot.quat_to_axis_angle(q)
+    return {
+        "quat_to_matrix": jaxrot.quat_to_matrix(q),
+        "quat_normalize": jaxrot.quat_normalize(q),
+        "quat_rotate": jaxrot.quat_rotate(q, v),
+        "quat_slerp(q, r)": jaxrot.quat_slerp(q_pos, r, t),
+        "quat_slerp(r, q)": jaxrot.quat_slerp(r, q_pos, t),
+        "quat_distance": jaxrot.quat_distance(q, r),
+        "quat_to_rotvec": jaxrot.quat_to_rotvec(q),
+        "quat_to_axis_angle.axis": axis,
+        "quat_to_axis_angle.angle": ang,
+        "quat_to_euler": jaxrot.quat_to_euler(q, "xyz"),
+        "axis_angle_to_matrix": jaxrot.axis_angle_to_matrix(q[..., 1:], angle),
+        "axis_angle_to_quat": jaxrot.axis_angle_to_quat(q[..., 1:], angle),
+        # Not invariant, but scaled exactly: compared against the scaled reference.
+        "quat_inverse": jaxrot.quat_inverse(q),
+        "quat_norm": jaxrot.quat_norm(q),
+    }
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_quaternion_functions_are_scale_invariant(dtype):
+    x, b, k, sign = _scaled_rows(dtype, BASE_Q)
+    n = len(x)
+    rng = np.random.default_rng(7)
+    # Fixed partners: a unit-scale quaternion r, a vector v, t and an angle per row.
+    r = BASE_Q[rng.integers(0, len(BASE_Q), n)][:, ::-1]
+    v = BASE_V[rng.integers(0, len(BASE_V), n)]
+    t = rng.choice([0.0, 0.25, 0.5, 1.0], n)
+    angle = rng.choice([0.5, -2.0, 3.0], n)
+    ref_signed = _reference_input(x, b, sign, dtype)
+    ref_in = _reference_input(x, b, np.ones_like(sign), dtype)
+    f = fast_jit(_quat_functions)
+    args = [jnp.asarray(a, dtype) for a in (r, v, t, angle)]
+    got = f(jnp.asarray(x, dtype), *args, jnp.asarray(sign[:, None] * x, dtype))
+    assert all(val.dtype == dtype and val.shape[0] == n for val in got.values())
+    want = f(jnp.asarray(ref_signed, dtype), *args, jnp.asarray(ref_in, dtype))
+    blind = f(jnp.asarray(ref_in, dtype), *args, jnp.asarray(ref_in, dtype))
+    got = {key: np.asarray(val, np.float64) for key, val in got.items()}
+    want = {
+        key: np.asarray(blind[key] if key in SIGN_BLIND else val, np.float64)
+        for key, val in want.items()
+    }
+    # The exactly scaled ones, q^-1 / s and |s| |q|: from the unit-scale values in the
+    # compute dtype, scaled, and rounded once to `dtype` as the backend rounds them.
+    c = _compute(dtype)
+    unit = f(jnp.asarray(ref_signed, c), *[a.astype(c) for a in args], jnp.asarray(ref_in, c))
+    inv, norm = (np.asarray(unit[key], np.float64) for key in ("quat_inverse", "quat_norm"))
+    want["quat_inverse"] = _round_like_backend(np.ldexp(inv, -k[:, None]), dtype)
+    want["quat_norm"] = _round_like_backend(np.ldexp(norm, k), dtype)
+    nothing_left = np.all(ref_in == 0, axis=-1)
+    for key in got:
+        np.testing.assert_array_equal(got[key], want[key], err_msg=f"{key}: f(s q) != f(q)")
+        if key in ("quat_norm",):
+            continue
+        # Nothing but rows that are (or that the backend reads as) zero may be NaN.
+        rows_nan = np.isnan(got[key]).reshape(n, -1).any(-1)
+        axis_zero = np.all(ref_in[:, 1:] == 0, axis=-1)
+        allowed = nothing_left | (axis_zero if key.startswith("axis_angle") else False)
+        assert not np.any(rows_nan & ~allowed), f"{key}: NaN for a valid input"
+    # The subnormal and top-binade rows are really there, and (on a flushing backend)
+    # some rows really have components flushed next to normal ones.
+    assert np.any(np.abs(x).max(-1) >= float(jnp.finfo(dtype).max) / 2)
+    assert np.any((np.abs(x) < float(jnp.finfo(dtype).tiny)) & (x != 0))
+    if not _flushes(dtype):
+        assert not np.any(nothing_left), "only a flushing backend loses components"
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_no_direction_gives_nan(dtype):
+    """Zero, infinite and NaN components: NaN, never a plausible rotation."""
+    inf, nan = np.inf, np.nan
+    q = np.array(
+        [[0, 0, 0, 0], [inf, 0, 0, 0], [1, -inf, 0, 0], [inf, inf, inf, inf], [nan, 1, 0, 0]]
+    )
+    out = fast_jit(_quat_functions)(
+        jnp.asarray(q, dtype),
+        jnp.asarray([[1.0, 0, 0, 0]] * 5, dtype),
+        jnp.ones((5, 3), dtype),
+        jnp.full(5, 0.5, dtype),
+        jnp.full(5, 0.5, dtype),
+        jnp.asarray(q, dtype),
+    )
+    for key, val in out.items():
+        val = np.asarray(val, np.float64).reshape(5, -1)
+        if key == "quat_norm":
+            np.testing.assert_array_equal(val[:, 0], [0, inf, inf, inf, nan])
+        elif key.startswith("axis_angle"):  # the axis is the vector part: row 4 has one
+            assert np.all(np.isnan(val[:4])) and np.all(np.isfinite(val[4])), key
+        else:
+            assert np.all(np.isnan(val)), f"{key}: {val}"
+    # Rotation vectors: zero is the identity, inf and NaN are NaN.
+    v = jnp.asarray([[0, 0, 0], [inf, 0, 0], [1, nan, 0]], dtype)
+    R = np.asarray(jaxrot.rotvec_to_matrix(v), np.float64)
+    np.testing.assert_array_equal(R[0], np.eye(3))
+    assert np.all(np.isnan(R[1:]))
+    assert np.all(np.isnan(np.asarray(jaxrot.rotvec_to_quat(v), np.float64)[1:]))
+
+
+# --------------------------------------------------------------------------------------
+# Rotation vectors of every size
+# --------------------------------------------------------------------------------------
+
+
+def _rotvec_functions(v):
+    return jaxrot.rotvec_to_matrix(v), jaxrot.rotvec_to_quat(v)
+
+
+def _eps(dtype):
+    return float(jnp.finfo(dtype).eps)
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_rotvecs_of_every_size_are_rotations(dtype):
+    """Every finite v, from the smallest subnormal to the largest finite: a rotation about
+    v, by |v| wherever that angle is known to better than 0.01 rad; tiny ones I + S_v."""
+    x, b, k, _ = _scaled_rows(dtype, BASE_V)
+    R, q = fast_jit(_rotvec_functions)(jnp.asarray(x, dtype))
+    assert R.dtype == q.dtype == dtype
+    R, q = np.asarray(R, np.float64), np.asarray(q, np.float64)
+    e, ec = _eps(dtype), _eps(_compute(dtype))
+    assert np.all(np.isfinite(R)) and np.all(np.isfinite(q))
+    eye = np.broadcast_to(np.eye(3), R.shape)
+    np.testing.assert_allclose(np.swapaxes(R, -1, -2) @ R, eye, rtol=0, atol=8 * e)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, rtol=0, atol=8 * e)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, rtol=0, atol=4 * e)
+    # The axis is fixed: R a = a for a = v / |v|.
+    a = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", R, a), a, rtol=0, atol=8 * e)
+    # Where the angle is accurate: the rotation by |v| of the (exact) inputs, in float64.
+    # The angle computed in the compute dtype is off by up to about eps |v|.
+    theta = np.ldexp(np.linalg.norm(b, axis=-1), k)
+    ok = theta * ec < 0.01
+    ref = np.asarray(jaxrot.rotvec_to_matrix(x[ok]), np.float64)
+    tol = 8 * (e + ec * theta[ok])[:, None, None]
+    assert np.all(np.abs(R[ok] - ref) <= tol)
+    # Tiny ones: I + S_v + O(|v|^2), to the rounding of v, except that a backend that
+    # flushes subnormal numbers loses components below twice the smallest normal number
+    # (the quaternion's vector part is v/2): an absolute error of 1e-38 (float32).
+    tiny = theta < e
+    assert tiny.sum() > 10
+    off = np.stack([R[tiny][:, 2, 1], R[tiny][:, 0, 2], R[tiny][:, 1, 0]], -1)
+    floor = 2 * float(jnp.finfo(dtype).tiny) if _flushes(dtype) else 0.0
+    tol = 2 * e * np.abs(x[tiny]) + theta[tiny, None] ** 2 + floor
+    assert np.all(np.abs(off - x[tiny]) <= tol)
+
+
+@pytest.mark.parametrize("dtype", DTYPES[1:], ids=DTYPE_IDS[1:])
+def test_huge_rotvecs_rotate_by_their_norm(dtype):
+    """Where an ulp of |v| is over a radian (so also where |v|^2 would overflow): the
+    quaternion is (cos(h), sin(h) v/|v|) for h one of the floats (of the compute dtype)
+    next to |v|/2, checked against mpmath. (Float16 has no such |v|: computed in
+    float32, its largest angle is known to 0.01 rad.)"""
+    x, b, k, _ = _scaled_rows(dtype, BASE_V)
+    compute = _compute(dtype)
+    fc = jnp.finfo(compute)
+    theta = np.ldexp(np.linalg.norm(b, axis=-1), k)
+    huge = theta * float(fc.eps) > 1.0
+    rows = np.nonzero(huge)[0]
+    rows = np.concatenate([rows[::7], rows[-4:]])  # a seventh and the top: mpmath is slow
+    q = np.asarray(jaxrot.rotvec_to_quat(jnp.asarray(x[rows], dtype)), np.float64)
+    mpmath.mp.prec = int(fc.maxexp) + 100
+    e = _eps(dtype)
+    assert len(rows) > 10 and np.any(theta[rows] > float(fc.max) / 2)
+    for row, qi in zip(x[rows], q, strict=True):
+        norm = mpmath.sqrt(sum(mpmath.mpf(float(c)) ** 2 for c in row))
+        axis = np.array([float(mpmath.mpf(float(c)) / norm) for c in row])
+        # The half angle, which (unlike the angle) is finite for every finite v.
+        cands = [np.asarray(float(norm / 2), compute)]
+        for direction in (np.inf, -np.inf):
+            c = cands[0]
+            for _ in range(8):
+                c = np.nextafter(c, np.asarray(direction, compute))
+                cands.append(c)
+        best = np.inf
+        for cand in cands:
+            h = mpmath.mpf(float(cand))
+            ref = np.concatenate([[float(mpmath.cos(h))], float(mpmath.sin(h)) * axis])
+            ref = ref if ref[0] >= 0 else -ref  # canonical
+            best = min(best, np.abs(qi - ref).max())
+        assert best <= 8 * e, (row, qi, best)
+
+
+# --------------------------------------------------------------------------------------
+# Half-turns: the axis convention and |v| <= π on the returned floats
+# --------------------------------------------------------------------------------------
+
+
+def _first_nonzero_positive(a):
+    a = np.asarray(a, np.float64)
+    nz = a != 0
+    first = np.argmax(nz, axis=-1)
+    val = np.take_along_axis(a, first[:, None], -1)[:, 0]
+    return nz.any(-1) & (val > 0)
+
+
+def _exact_norms_at_most(v, bound):
+    """|v| <= bound with |v| computed exactly (the sum of squares of the floats as a
+    fraction), bound a float: the meaning of "|v| <= π" for the returned vectors."""
+    v = np.asarray(v, np.float64)
+    b2 = Fraction(float(bound)) ** 2
+    out = np.linalg.norm(v, axis=-1) < float(bound) * (1 - 1e-6)
+    for i in np.nonzero(~out)[0]:
+        out[i] = sum(Fraction(float(c)) ** 2 for c in v[i]) <= b2
+    return out
+
+
+def _half_turn_functions(R, q):
+    ax_m, ang_m = jaxrot.matrix_to_axis_angle(R)
+    ax_q, ang_q = jaxrot.quat_to_axis_angle(q)
+    ax_d, ang_d = jaxrot.quat_to_axis_angle(q, degrees=True)
+    return {
+        "matrix": (ax_m, ang_m, jaxrot.matrix_to_rotvec(R)),
+        "quat": (ax_q, ang_q, jaxrot.quat_to_rotvec(q)),
+        "degrees": (ax_d, ang_d),
+    }
+
+
+def _half_turn_inputs(dtype, n=6000, seed=11):
+    """Rotation matrices at and near half-turns, rounded to `dtype` (and computed in it),
+    random ones; quaternions with w a few eps from 0, and random ones."""
+    rng = np.random.default_rng(seed)
+    e = _eps(dtype)
+    a = rng.normal(size=(n, 3))
+    a[np.arange(n // 4), rng.integers(0, 3, n // 4)] = 0.0  # a zero component
+    a[n // 4 : n // 3, :2] = 0.0  # about a coordinate axis
+    a /= np.linalg.norm(a, axis=-1, keepdims=True)
+    sign = np.where(rng.uniform(size=(n, 1)) < 0.5, -1.0, 1.0)
+    off = rng.choice([0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 100.0], size=(n, 1)) * e
+    v = sign * (np.pi - off) * a
+    R = np.concatenate(
+        [
+            np.asarray(jaxrot.rotvec_to_matrix(v[: n // 2])),  # float64, then rounded
+            np.asarray(jaxrot.rotvec_to_matrix(jnp.asarray(v[n // 2 :], dtype)), np.float64),
+        ]
+    )
+    R[-n // 10 :] = np.asarray(jaxrot.quat_to_matrix(rng.normal(size=(n // 10, 4))))
+    w = rng.uniform(0, 12, size=(n, 1)) * e
+    q = np.concatenate([w, sign * a], -1)
+    q[-n // 10 :] = rng.normal(size=(n // 10, 4))
+    return R, q
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_half_turn_convention_and_rotvec_ball_on_the_returned_floats(dtype):
+    R, q = _half_turn_inputs(dtype)
+    out = fast_jit(_half_turn_functions)(jnp.asarray(R, dtype), jnp.asarray(q, dtype))
+    pi = float(np.asarray(np.pi, dtype))
+    for name in ("matrix", "quat"):
+        axis, angle, v = (np.asarray(a, np.float64) for a in out[name])
+        assert axis.dtype == angle.dtype == v.dtype == np.float64
+        assert np.all((angle >= 0) & (angle <= pi)), f"{name}: angle outside [0, π]"
+        at_pi = angle == pi
+        assert at_pi.sum() > 100, f"{name}: too few angles of exactly π to test"
+        assert np.all(_first_nonzero_positive(axis[at_pi])), f"{name}: half-turn axis sign"
+        assert np.all(_first_nonzero_positive(v[at_pi])), f"{name}: half-turn rotvec sign"
+        assert np.all(_exact_norms_at_most(v, pi)), f"{name}: |v| > π"
+        # The rotation vector is the angle times the axis (to rounding).
+        e = _eps(dtype)
+        np.testing.assert_allclose(v, axis * angle[:, None], rtol=0, atol=32 * e)
+    # For the quaternions: the angle is π exactly where w <= 2 eps |v| (the half-turn band;
+    # the normalisation moves the ratio by rounding, hence the margin).
+    ratio = np.abs(q[:, 0]).astype(dtype).astype(np.float64)
+    ratio /= np.linalg.norm(q[:, 1:].astype(dtype).astype(np.float64), axis=-1) * _eps(dtype)
+    angle = np.asarray(out["quat"][1], np.float64)
+    assert np.all(angle[ratio < 2 * (1 - 1e-3)] == pi)
+    assert np.all(angle[ratio > 2 * (1 + 1e-3)] < pi)
+    assert np.sum(ratio > 2 * (1 + 1e-3)) > 100
+    ax_d, ang_d = (np.asarray(a, np.float64) for a in out["degrees"])
+    np.testing.assert_array_equal(ax_d, np.asarray(out["quat"][0], np.float64))
+    at_pi = np.asarray(out["quat"][1], np.float64) == pi
+    assert np.all(ang_d[at_pi] == float(np.asarray(np.rad2deg(np.float32(pi)), dtype)))
+
+
+def test_issue_examples():
+    """The reports, verbatim."""
+    R = jaxrot.axis_angle_to_matrix(jnp.array([1e20, 0, 0], jnp.float32), 1.0)
+    np.testing.assert_allclose(R, jaxrot.axis_angle_to_matrix(np.array([1.0, 0, 0]), 1.0), 1e-6)
+    q = jaxrot.axis_angle_to_quat(jnp.array([1e160, 0.0, 0.0]), 1.0)
+    np.testing.assert_allclose(q, [np.cos(0.5), np.sin(0.5), 0, 0], atol=1e-15)
+    q = jaxrot.axis_angle_to_quat(jnp.array([1e-20, 0.0, 0.0], jnp.float32), 1.0)
+    np.testing.assert_allclose(q, [np.cos(0.5), np.sin(0.5), 0, 0], atol=1e-7)
+    R = jaxrot.quat_to_matrix(jnp.array([0.8e-20, 0.6e-20, 0, 0], jnp.float32))
+    np.testing.assert_allclose(R, jaxrot.quat_to_matrix(np.array([0.8, 0.6, 0, 0])), atol=1e-6)
+    R = jaxrot.quat_to_matrix(jnp.array([0.8e-170, 0.6e-170, 0, 0]))
+    np.testing.assert_allclose(R, jaxrot.quat_to_matrix(np.array([0.8, 0.6, 0, 0])), atol=1e-15)
+    inv = jaxrot.quat_inverse(jnp.array([8e19, 6e19, 0, 0], jnp.float32))
+    np.testing.assert_allclose(inv, [8e-21, -6e-21, 0, 0], rtol=1e-6)
+    inv = jaxrot.quat_inverse(jnp.array([8e-21, 6e-21, 0, 0], jnp.float32))
+    np.testing.assert_allclose(inv, [8e19, -6e19, 0, 0], rtol=1e-6)
+    axis, angle = jaxrot.matrix_to_axis_angle(
+        jaxrot.rotvec_to_matrix(-np.pi * np.array([0.6, 0.8, 0.0]))
+    )
+    assert float(angle) == np.pi
+    np.testing.assert_allclose(axis, [0.6, 0.8, 0.0], atol=1e-15)
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_empty_batches(dtype):
+    q, v, R = (jnp.zeros(s, dtype) for s in ((0, 4), (0, 3), (0, 3, 3)))
+    t = jnp.zeros((0,), dtype)
+    out = jax.tree_util.tree_leaves(
+        [
+            _quat_functions(q, q, v, t, t, q),
+            _rotvec_functions(v),
+            _half_turn_functions(R, q),
+        ]
+    )
+    assert all(a.shape[0] == 0 and a.dtype == dtype for a in out)
