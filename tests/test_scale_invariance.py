@@ -203,6 +203,29 @@ def test_quaternion_functions_are_scale_invariant(dtype):
 
 
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_quat_rotate_of_large_vectors(dtype):
+    """quat_rotate(s q, v) == quat_rotate(q, v) for |v| up to 2^27 and every s (the terms
+    are |u|^2 |v| with |u| <= 2^50 or 2^498); any finite v for q of unit norm."""
+    x, b, k, sign = _scaled_rows(dtype, BASE_Q)
+    big = min(2.0**23, float(jnp.finfo(dtype).max) / 16)  # |v| <= 12.1 big < 2^27
+    v = BASE_V[np.arange(len(x)) % len(BASE_V)] * big
+    ref_in = _reference_input(x, b, np.ones_like(sign), dtype)
+    f = fast_jit(jaxrot.quat_rotate)
+    got = np.asarray(f(jnp.asarray(x, dtype), jnp.asarray(v, dtype)), np.float64)
+    want = np.asarray(f(jnp.asarray(ref_in, dtype), jnp.asarray(v, dtype)), np.float64)
+    np.testing.assert_array_equal(got, want)
+    assert np.all(np.isfinite(got[~np.all(ref_in == 0, axis=-1)]))
+    # Unit q: v up to a quarter of the largest finite number.
+    qu = BASE_Q / np.linalg.norm(BASE_Q, axis=-1, keepdims=True)
+    vu = BASE_V[np.arange(len(qu)) % len(BASE_V)]
+    vu = vu / np.abs(vu).max(-1, keepdims=True) * float(jnp.finfo(dtype).max) / 4
+    got = np.asarray(f(jnp.asarray(qu, dtype), jnp.asarray(vu, dtype)), np.float64)
+    ref = np.einsum("nij,nj->ni", np.asarray(jaxrot.quat_to_matrix(qu)), vu.astype(dtype))
+    e = _eps(dtype)
+    assert np.all(np.abs(got - ref) <= 16 * e * np.abs(vu).max(-1, keepdims=True))
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 def test_no_direction_gives_nan(dtype):
     """Zero, infinite and NaN components: NaN, never a plausible rotation."""
     inf, nan = np.inf, np.nan

@@ -611,10 +611,11 @@ def safe_sqrt(x):
 
 
 # Scaling before squaring: |x|^2 over- or underflows long before x does (float32: |x| above
-# 1.8e19 or below 1e-19), and a squared norm of inf or 0 turns a good direction into NaN, 0
-# or a wrong rotation. One test on |x|^2, which the common case passes, and outside it a
-# multiply by a power of two: exact, and cheap enough for the hot conversions (a scale read
-# off the exponent bits, or computed from max |x_i|, costs 15-70% there: measured).
+# 1.8e19 or below 1.1e-19), and a squared norm of inf or 0 turns a good direction into NaN,
+# 0 or a wrong rotation. One test on |x|^2, which the common case passes, and outside it a
+# multiply by a power of two: exact, and cheap enough for the hot conversions (measured on
+# quat_to_matrix: a scale read off the exponent bits of max |x_i| cost 6-35%, and handling
+# subnormal components exactly through their bits, which XLA:CPU reads as 0, 50-70%).
 
 
 def _square_window(dtype):
@@ -664,10 +665,13 @@ def scale_for_squares(x, *, small: bool = True):
 
 
 def nan_without_direction(n2, value):
-    """`value` (a function of n2 = |u|^2 from `scale_for_squares`), NaN where the row has
-    no direction: n2 is 0 or inf (or NaN). Applied to the function of n2 rather than to n2
-    itself, which XLA:CPU then fuses into one loop with the rest."""
-    return jnp.where((n2 == 0) | jnp.isinf(n2), jnp.nan, value)
+    """`value` (a function of n2 = |u|^2 from `scale_for_squares`), NaN where a component
+    is infinite (n2 = inf), which the formulas would otherwise turn into zeros and finite
+    values. A zero row (n2 = 0) needs no test: 0/0 and inf * 0 make it NaN wherever n2 is
+    divided by (callers rely on this, and tests check it; XLA:CPU repeats such a test in
+    every element of a stacked output). Applied to the function of n2, not to n2, so that
+    XLA:CPU fuses it into one loop with the rest."""
+    return jnp.where(n2 == jnp.inf, jnp.nan, value)
 
 
 def half_angle_terms_wide(v):

@@ -313,8 +313,12 @@ def quat_rotate(
 
     so `quat_rotate(q, v) == quat_to_matrix(q) @ v`; non-unit `q` is allowed (its norm
     cancels: `quat_rotate(s * q, v) == quat_rotate(q, v)` for every $s \ne 0$ with $s q$
-    finite, as `q` is scaled by a power of two before squaring). The zero quaternion gives
-    NaN, and so does one with an infinite (or NaN) component.
+    finite, as `q` is scaled by a power of two before squaring). The terms of the formula
+    have the size $|u|^2 |v|$, where $u$ is `q` scaled into $[2^{-50}, 2^{50}]$
+    ($[2^{-498}, 2^{498}]$ in float64; a `q` already inside is not scaled): any `v` up to
+    $2^{27}$ works for every `q`, and any finite `v` (up to a quarter of the largest
+    finite number) for `q` near unit norm. The zero quaternion gives NaN, and so does one
+    with an infinite (or NaN) component.
 
     **Arguments:**
 
@@ -335,27 +339,28 @@ def quat_rotate(
     # reduction kernel, and fuses explicit arithmetic into one loop.
     (w, x, y, z), n2, _, _ = scale_for_squares(q)
     v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    # s applied last, once per component: applied to u first (which keeps the terms of the
+    # size of v whatever |u|) this was 5-40% slower on XLA:CPU, measured.
     s = nan_without_direction(n2, 2.0 / n2)
-    # With a = s u: s (w u x v + u x (u x v)) = w (a x v) + u x (a x v), whose terms are
-    # of the size of v whatever the size of u.
-    a0, a1, a2 = s * x, s * y, s * z
-    c0, c1, c2 = a1 * v2 - a2 * v1, a2 * v0 - a0 * v2, a0 * v1 - a1 * v0  # a x v
-    d0 = w * c0 + (y * c2 - z * c1)  # w (a x v) + u x (a x v)
+    c0, c1, c2 = y * v2 - z * v1, z * v0 - x * v2, x * v1 - y * v0  # u x v
+    d0 = w * c0 + (y * c2 - z * c1)  # w (u x v) + u x (u x v)
     d1 = w * c1 + (z * c0 - x * c2)
     d2 = w * c2 + (x * c1 - y * c0)
-    return jnp.stack([v0 + d0, v1 + d1, v2 + d2], -1).astype(dtype)
+    return jnp.stack([v0 + s * d0, v1 + s * d1, v2 + s * d2], -1).astype(dtype)
 
 
 def matrix_from_quat_parts(w, x, y, z, s):
     """The notes' matrix form with s = 2/|q|² given (s = 2 for a unit quaternion)."""
-    xx, yy, zz = s * x * x, s * y * y, s * z * z
-    xy, xz, yz = s * x * y, s * x * z, s * y * z
-    wx, wy, wz = s * w * x, s * w * y, s * w * z
+    # s factored out of each entry: two multiplies fewer per entry, and XLA:CPU computes
+    # each entry (of a stacked output) with its own copy of the arithmetic.
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
     return jnp.stack(
         [
-            jnp.stack([1.0 - (yy + zz), xy - wz, xz + wy], -1),
-            jnp.stack([xy + wz, 1.0 - (xx + zz), yz - wx], -1),
-            jnp.stack([xz - wy, yz + wx, 1.0 - (xx + yy)], -1),
+            jnp.stack([1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy)], -1),
+            jnp.stack([s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx)], -1),
+            jnp.stack([s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy)], -1),
         ],
         -2,
     )
