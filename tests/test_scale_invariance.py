@@ -225,6 +225,41 @@ def test_quat_rotate_of_large_vectors(dtype):
     assert np.all(np.abs(got - ref) <= 16 * e * np.abs(vu).max(-1, keepdims=True))
 
 
+def _near_identity_functions(q):
+    axis, angle = jaxrot.quat_to_axis_angle(q)
+    return axis, angle, jaxrot.quat_to_rotvec(q)
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_axis_and_log_near_the_identity(dtype):
+    """q = (1, v) with |v| from 1/2 down to the smallest subnormal: the axis is v/|v| (its
+    |v|^2 underflows long before v does), the angle 2 atan|v| (2|v| for tiny v) and the
+    log that angle times the axis, to rounding;
+    where the backend reads all of v as 0, the identity (axis (1, 0, 0), angle 0)."""
+    _, b, k, _ = _scaled_rows(dtype, BASE_V)
+    keep = k < -4
+    b, k = b[keep], k[keep]
+    v = np.ldexp(b, k[:, None])
+    q = np.concatenate([np.ones((len(v), 1)), v], -1)
+    axis, angle, rotvec = (
+        np.asarray(a, np.float64) for a in fast_jit(_near_identity_functions)(jnp.asarray(q, dtype))
+    )
+    e, tiny = _eps(dtype), float(jnp.finfo(dtype).tiny)
+    seen = np.where(np.abs(v) < tiny, 0.0, v) if _flushes(dtype) else v
+    gone = np.all(seen == 0, axis=-1)
+    m = np.where(gone, 1.0, np.abs(seen).max(-1))
+    n = m * np.linalg.norm(seen / m[:, None], axis=-1)  # NumPy's |v|^2 underflows too
+    want_axis = np.where(gone[:, None], [1.0, 0.0, 0.0], seen / np.where(gone, 1, n)[:, None])
+    np.testing.assert_allclose(axis, want_axis, rtol=0, atol=4 * e)
+    # The angle 2 atan|v| (2|v| for the tiny ones) and 2 atan|v| v/|v| where they are normal
+    # numbers; below, rounding to the subnormal grid (or 0 on a flushing backend).
+    floor = tiny if _flushes(dtype) else float(jnp.finfo(dtype).smallest_subnormal)
+    ang = 2 * np.arctan(n)
+    np.testing.assert_allclose(angle, ang, rtol=4 * e, atol=floor)
+    np.testing.assert_allclose(rotvec, want_axis * ang[:, None], rtol=4 * e, atol=floor)
+    assert np.any(n < 1e-3 * tiny) and np.any(~gone & (n < 4 * tiny))
+
+
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 def test_no_direction_gives_nan(dtype):
     """Zero, infinite and NaN components: NaN, never a plausible rotation."""
