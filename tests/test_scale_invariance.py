@@ -23,6 +23,7 @@ import pytest
 from conftest import fast_jit
 
 import jaxrot
+from jaxrot._numerics import half_angle_terms, half_angle_terms_wide
 
 DTYPES = (np.float16, jnp.bfloat16, np.float32, np.float64)
 DTYPE_IDS = ("float16", "bfloat16", "float32", "float64")
@@ -337,6 +338,23 @@ def test_rotvecs_of_every_size_are_rotations(dtype):
     floor = 2 * float(jnp.finfo(dtype).tiny) if _flushes(dtype) else 0.0
     tol = 2 * e * np.abs(x[tiny]) + theta[tiny, None] ** 2 + floor
     assert np.all(np.abs(off - x[tiny]) <= tol)
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_wide_half_angle_terms_are_half_angle_terms(dtype):
+    """Where v is not scaled, the exp of any size is the usual one, value for value (the
+    same series, switch and sincos), so that it cannot drift from it."""
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(2000, 3)) * np.logspace(-20, 14, 2000)[:, None]
+    v = jnp.asarray(v, dtype).astype(_compute(dtype))
+
+    def both(v):
+        t2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2]
+        return half_angle_terms(t2), half_angle_terms_wide(v)[:2]
+
+    (c, k), (cw, kw) = fast_jit(both)(v)
+    np.testing.assert_array_equal(np.asarray(cw), np.asarray(c))
+    np.testing.assert_array_equal(np.asarray(kw), np.asarray(k))
 
 
 @pytest.mark.parametrize("dtype", DTYPES[1:], ids=DTYPE_IDS[1:])

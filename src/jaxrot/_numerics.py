@@ -679,8 +679,9 @@ def half_angle_terms_wide(v):
 
     Returns `(cos(θ/2), k, u)` with θ = |v|: `u` the components of v, times a power of two
     where θ² would overflow (`scale_for_squares(v, small=False)`), and `k u` the vector
-    part sin(θ/2) v/θ of exp on S^3 (so k = sin(θ/2)/θ where v is not scaled, which is
-    `half_angle_terms`). A θ² that underflows needs no scaling: the series takes it.
+    part sin(θ/2) v/θ of exp on S^3. Where v is not scaled, `(cos(θ/2), k)` is
+    `half_angle_terms(θ²)`, value for value (the same series, switch and sincos; a test
+    checks it). A θ² that underflows needs no scaling: the series takes it.
     """
     v = v.astype(compute_dtype(v.dtype))
     dt = v.dtype
@@ -688,17 +689,18 @@ def half_angle_terms_wide(v):
     xs = tuple(v[..., i] for i in range(v.shape[-1]))
     t2 = _sum_sq(xs)
     big = t2 > 2.0 ** (2 * w)
-    small = t2 < taylor_threshold(dt)
+    c_cos, switch = _series("cos_half", dt)
+    c_sinc, _ = _series("sinc_half", dt)
+    small = t2 < switch
+    below, above = _clip_to_sides(t2, switch)
     scaled = tuple(a * jnp.asarray(p_big, dt) for a in xs)
     # r = |u|: θ itself where v is not scaled. Selects between expressions of v, rather
     # than of the selected u, keep XLA:CPU from storing intermediates.
-    r = jnp.sqrt(jnp.where(big, _sum_sq(scaled), jnp.where(small, 1.0, t2)))
+    r = jnp.sqrt(jnp.where(big, _sum_sq(scaled), above))
     # θ/2 directly: θ itself overflows for the largest v.
     s, c = sincos(r * jnp.where(big, jnp.asarray(0.5 / p_big, dt), jnp.asarray(0.5, dt)))
-    t2 = jnp.where(small, t2, 0.0)
-    t4 = t2 * t2
-    cos_h = jnp.where(small, 1.0 - t2 / 8.0 + t4 / 384.0, c)
-    k = jnp.where(small, 0.5 - t2 / 48.0 + t4 / 3840.0, s / r)
+    cos_h = jnp.where(small, _horner(c_cos, below), c)
+    k = jnp.where(small, _horner(c_sinc, below), s / r)
     u = tuple(jnp.where(big, a, b) for a, b in zip(scaled, xs, strict=True))
     return cos_h, k, u
 
