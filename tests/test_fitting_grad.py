@@ -141,3 +141,43 @@ def test_robust_residual_weights():
     for loss, slope0 in (("cauchy", -0.5), ("huber", 0.0)):
         d0 = jax.grad(functools.partial(_g_squared, loss))(0.0)
         assert float(d0) == slope0
+
+
+def test_rms_gradient_with_respect_to_weights():
+    """rms is invariant to scaling the weights, so its gradient is orthogonal to them
+    (Euler's theorem) for every loss, and it matches finite differences (the issue's
+    example: component 0 once differed from them by a factor of 6)."""
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(8, 3))
+    dst = src[:, [1, 0, 2]] + 0.1 * rng.normal(size=(8, 3))
+    tight = dict(rtol=1e-12, atol=1e-12)
+
+    def rms(w):
+        fits = [
+            fit_rotation(src, dst, weights=w, **tight),
+            fit_rotation(src, dst, weights=w, loss="huber", loss_scale=0.1, **tight),
+            fit_rotation(src, dst, weights=w, loss="cauchy", loss_scale=0.1, **tight),
+        ]
+        return jnp.stack([f.rms for f in fits])
+
+    # one compiled program gives both the Jacobian and the values
+    jacobian = jax.jit(jax.jacrev(lambda w: (rms(w), rms(w)), has_aux=True))
+
+    def rms_jit(w):
+        return jacobian(w)[1]
+
+    zero = rng.uniform(0.3, 2.0, size=8)
+    zero[2] = 0.0  # a zero weight: the derivative there is one-sided, and finite
+    for w in (np.ones(8), rng.uniform(0.3, 2.0, size=8), zero):
+        jac = np.asarray(jacobian(w)[0])  # (loss, weight)
+        assert np.all(np.isfinite(jac))
+        assert np.all(np.abs(jac @ w) <= 1e-12 * np.abs(jac).sum(-1) + 1e-14), jac @ w
+        h = 1e-5
+        directions = [np.eye(8)[0], rng.normal(size=8), rng.normal(size=8)]
+        if w[2] == 0:
+            directions = [v * (np.arange(8) != 2) for v in directions[1:]]
+            one_sided = (np.asarray(rms_jit(w + 1e-7 * np.eye(8)[2])) - rms_jit(w)) / 1e-7
+            np.testing.assert_allclose(jac[:, 2], one_sided, rtol=1e-5, atol=1e-8)
+        for v in directions:
+            fd = (np.asarray(rms_jit(w + h * v)) - np.asarray(rms_jit(w - h * v))) / (2 * h)
+            np.testing.assert_allclose(jac @ v, fd, rtol=1e-6, atol=1e-9)

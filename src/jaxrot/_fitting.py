@@ -9,22 +9,43 @@ shape `(..., N)`. The closed forms (`kabsch`, `horn`, `umeyama`) solve the weigh
 least-squares problem exactly; `fit_rotation` refines that closed form with an
 [optimistix](https://docs.kidger.site/optimistix/) least-squares solver, optionally under
 a robust loss.
+
+One rule for bad values, shared by every function here: a problem defines a fit only if
+all its values are finite, no weight is negative and some weight is positive. Otherwise
+the fitters return NaN (`fit_rotation` also result code 4) and `fit_is_degenerate` says
+`True` (for a negative or all-zero weight) or `False` (for inf/NaN: use `jnp.isfinite`).
+Half precision (float16, bfloat16) is computed in float32 and returned in the input
+dtype. Each problem is rescaled by exact powers of two before it is solved, so the
+results do not depend on the magnitude of the coordinates or the weights (from the
+smallest normal number to the largest finite one).
 """
 
 from __future__ import annotations
 
 import functools
+import math
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ._axis_angle import rotvec_to_matrix, rotvec_to_quat
-from ._linalg import polar_rotation, top_eigenvector
-from ._numerics import _fmt_shape, as_float, common_float, default_atol, guarded, log1p_over_x
+from ._linalg import polar_rotation, skew, top_eigenvector
+from ._numerics import (
+    _fmt_shape,
+    as_float,
+    common_float,
+    compute_dtype,
+    default_atol,
+    guarded,
+    log1p_over_x,
+    safe_reciprocal,
+    safe_sqrt,
+)
 from ._quaternion import (
     matrix_to_quat,
     quat_canonicalize,
@@ -40,9 +61,10 @@ from ._quaternion import (
 # --------------------------------------------------------------------------------------
 
 
-def _points_input(fn: str, src, dst, weights):
-    """Validate `(..., N, 3)` point sets and `(..., N)` weights, promote to one float
-    dtype and broadcast the batch shapes. Raises `ValueError` at trace time."""
+def _check_points(fn: str, src, dst, weights):
+    """Validate `(..., N, 3)` point sets and `(..., N)` weights and promote them to one
+    float dtype. Returns `(src, dst, weights or None, batch)`; raises `ValueError` at
+    trace time."""
     src = as_float(src, "src")
     dst = as_float(dst, "dst")
     for name, x in (("src", src), ("dst", dst)):
@@ -62,35 +84,127 @@ def _points_input(fn: str, src, dst, weights):
         raise ValueError(mismatch) from None
     n = src.shape[-2]
     if weights is None:
-        (src, dst) = common_float(src, dst)
-        w = jnp.ones(batch + (n,), src.dtype)
+        src, dst = common_float(src, dst)
+        return src, dst, None, tuple(batch)
+    w = as_float(weights, "weights")
+    bad = w.ndim < 1 or w.shape[-1] != n
+    if not bad:
+        try:
+            batch = np.broadcast_shapes(batch, w.shape[:-1])
+        except ValueError:
+            bad = True
+    if bad:
+        raise ValueError(
+            f"{fn}: argument `weights` must have shape (..., N) = (..., {n}) matching "
+            f"src {_fmt_shape(src.shape)} and dst {_fmt_shape(dst.shape)}, got "
+            f"weights {_fmt_shape(w.shape)}"
+        )
+    src, dst, w = common_float(src, dst, w)
+    return src, dst, w, tuple(batch)
+
+
+def _broadcast(src, dst, w, batch):
+    """Broadcast to `batch` and cast to the compute dtype (float32 for half precision)."""
+    cdt = compute_dtype(src.dtype)
+    n = src.shape[-2]
+    src = jnp.broadcast_to(src, batch + (n, 3)).astype(cdt)
+    dst = jnp.broadcast_to(dst, batch + (n, 3)).astype(cdt)
+    if w is None:
+        w = jnp.ones(batch + (n,), cdt)
     else:
-        w = as_float(weights, "weights")
-        bad = w.ndim < 1 or w.shape[-1] != n
-        if not bad:
-            try:
-                batch = np.broadcast_shapes(batch, w.shape[:-1])
-            except ValueError:
-                bad = True
-        if bad:
-            raise ValueError(
-                f"{fn}: argument `weights` must have shape (..., N) = (..., {n}) matching "
-                f"src {_fmt_shape(src.shape)} and dst {_fmt_shape(dst.shape)}, got "
-                f"weights {_fmt_shape(w.shape)}"
-            )
-        src, dst, w = common_float(src, dst, w)
-    src = jnp.broadcast_to(src, batch + (n, 3))
-    dst = jnp.broadcast_to(dst, batch + (n, 3))
-    w = jnp.broadcast_to(w, batch + (n,))
+        w = jnp.broadcast_to(w, batch + (n,)).astype(cdt)
     return src, dst, w
+
+
+def _in_compute_dtype(*xs):
+    """Cast to the compute dtype (float32 for half precision) before the compiled cores, so
+    that float16, bfloat16 and float32 input share one compiled program."""
+    cdt = compute_dtype(xs[0].dtype)
+    return [None if x is None else x.astype(cdt) for x in xs]
+
+
+def _valid(src, dst, w):
+    """Whether a weighted problem defines a fit: every value finite, no negative weight,
+    and a positive total weight (so not for N = 0 or all-zero weights)."""
+    finite = (
+        jnp.all(jnp.isfinite(src), axis=(-2, -1))
+        & jnp.all(jnp.isfinite(dst), axis=(-2, -1))
+        & jnp.all(jnp.isfinite(w), axis=-1)
+    )
+    return finite & jnp.all(w >= 0, axis=-1) & (jnp.sum(w, axis=-1) > 0)
+
+
+def _sanitize(ok, src, dst, w):
+    """Replace the problems that are not `ok` by zeros, so that they cannot produce inf/NaN
+    (or NaN gradients) on the way; their outputs are set to NaN afterwards."""
+    src = jnp.where(ok[..., None, None], src, 0.0)
+    dst = jnp.where(ok[..., None, None], dst, 0.0)
+    w = jnp.where(ok[..., None], w, 0.0)
+    return src, dst, w
+
+
+# --------------------------------------------------------------------------------------
+# Scaling by powers of two
+#
+# Every fit is invariant (rotation) or equivariant (translation, scale, cost) under a
+# rescaling of the coordinates and of the weights, so each problem is first brought to
+# unit magnitude. Powers of two make the rescaling exact (no rounding), and the exponent
+# is excluded from differentiation: the fits are homogeneous in the scale, so its
+# derivative contributes nothing (Euler's theorem).
+# --------------------------------------------------------------------------------------
+
+
+def _pow2(e, dtype):
+    """2**e exactly (built from its bits), for integer e in the normal exponent range."""
+    info = jnp.finfo(dtype)
+    itype = jnp.int64 if info.bits == 64 else jnp.int32
+    bias = info.maxexp - 1
+    e = jnp.clip(e, 1 - bias, bias).astype(itype)
+    return jax.lax.bitcast_convert_type(jnp.left_shift(e + bias, itype(info.nmant)), dtype)
+
+
+def _times_pow2(x, e):
+    """x * 2**e exactly; two factors, so that neither factor over- or underflows."""
+    e1 = e // 2
+    return x * _pow2(e1, x.dtype) * _pow2(e - e1, x.dtype)
+
+
+def _exponent(m):
+    """The e with m * 2**-e in [0.5, 1) (frexp); 0 where m is 0 or not finite."""
+    m = jax.lax.stop_gradient(m)
+    e = jnp.frexp(m)[1]
+    return jnp.where((m > 0) & jnp.isfinite(m), e, 0)
+
+
+def _point_exponent(x, w):
+    """Exponent of the largest |coordinate| among the points with positive weight."""
+    big = jnp.where(w[..., None] > 0, jnp.abs(x), 0.0)
+    return _exponent(jnp.max(big, axis=(-2, -1), initial=0.0))
+
+
+def _weight_exponent(w):
+    return _exponent(jnp.max(w, axis=-1, initial=0.0))
+
+
+def _unit_weights(w):
+    return _times_pow2(w, -_weight_exponent(w)[..., None])
+
+
+# --------------------------------------------------------------------------------------
+# Moments
+# --------------------------------------------------------------------------------------
 
 
 def _weighted_moments(src, dst, w, center: bool):
     """Weighted centroids (zero unless `center`), centred points and the normalised
-    cross-covariance H = sum_i w_i dst_c,i src_c,i^T / sum_i w_i."""
+    cross-covariance H = sum_i w_i dst_c,i src_c,i^T / sum_i w_i.
+
+    Each weight multiplies one factor before the product is formed, so a point with zero
+    weight contributes exactly zero however large its coordinates."""
     wsum = jnp.sum(w, axis=-1)
     wsafe = jnp.where(wsum > 0, wsum, 1.0)
     if center:
+        # sum first, divide last: identical points have an exactly zero centred spread
         mu_src = jnp.einsum("...n,...ni->...i", w, src) / wsafe[..., None]
         mu_dst = jnp.einsum("...n,...ni->...i", w, dst) / wsafe[..., None]
     else:
@@ -98,8 +212,13 @@ def _weighted_moments(src, dst, w, center: bool):
         mu_dst = mu_src
     src_c = src - mu_src[..., None, :]
     dst_c = dst - mu_dst[..., None, :]
-    h = jnp.einsum("...n,...ni,...nj->...ij", w, dst_c, src_c) / wsafe[..., None, None]
+    h = jnp.einsum("...ni,...nj->...ij", w[..., None] * dst_c, src_c) / wsafe[..., None, None]
     return wsum, wsafe, mu_src, mu_dst, src_c, dst_c, h
+
+
+def _weighted_rms(wn, x):
+    """sqrt(sum_i wn_i |x_i|^2) for normalised weights wn."""
+    return jnp.sqrt(jnp.sum(jnp.sum(wn[..., None] * x * x, axis=-1), axis=-1))
 
 
 # --------------------------------------------------------------------------------------
@@ -107,18 +226,44 @@ def _weighted_moments(src, dst, w, center: bool):
 # --------------------------------------------------------------------------------------
 
 
-def _degenerate_from_points(src, dst, w, center: bool, atol):
-    wsum, wsafe, _, _, src_c, dst_c, h = _weighted_moments(src, dst, w, center)
-    sv = jnp.linalg.svd(h, compute_uv=False)
-    # The singular values are compared with the *uncentred* second moments: coincident
-    # points far from the origin still have rounding-level centred spread, and only a
-    # comparison with |points|^2 reveals that this spread is noise.
-    m_src = jnp.einsum("...n,...ni,...ni->...", w, src, src) / wsafe
-    m_dst = jnp.einsum("...n,...ni,...ni->...", w, dst, dst) / wsafe
-    scale = jnp.sqrt(m_src * m_dst)
-    rank_deficient = sv[..., 1] <= atol * (sv[..., 0] + scale)
+def _degenerate(src, dst, w, center: bool, atol, eps):
+    finite = (
+        jnp.all(jnp.isfinite(src), axis=(-2, -1))
+        & jnp.all(jnp.isfinite(dst), axis=(-2, -1))
+        & jnp.all(jnp.isfinite(w), axis=-1)
+    )
+    negative = jnp.any(w < 0, axis=-1)
     n_pos = jnp.sum(w > 0, axis=-1)
-    return (n_pos < 3) | rank_deficient
+    src, dst, w = _sanitize(finite & ~negative, src, dst, w)
+    # The test is homogeneous in each point set and in the weights: rescale each.
+    src = _times_pow2(src, -_point_exponent(src, w)[..., None, None])
+    dst = _times_pow2(dst, -_point_exponent(dst, w)[..., None, None])
+    w = _unit_weights(w)
+    _, wsafe, _, _, src_c, dst_c, h = _weighted_moments(src, dst, w, center)
+    sv = jnp.linalg.svd(h, compute_uv=False)
+    wn = w / wsafe[..., None]
+    # Rounding the coordinates to the input dtype (relative error eps/2) perturbs the
+    # centred points by up to eps/2 |x|, and so H by up to about
+    # eps/2 (|src| rho_dst + |dst| rho_src) (|x|: RMS magnitude, rho: centred RMS spread).
+    # Coincident or collinear points far from the origin, whose centred spread is only
+    # rounding noise, have sigma_2 below 4 times that; a well-spread cloud has
+    # sigma_2 ~ rho^2, far above it, however far from the origin it lies.
+    noise = _weighted_rms(wn, src) * _weighted_rms(wn, dst_c) + _weighted_rms(
+        wn, dst
+    ) * _weighted_rms(wn, src_c)
+    rank_deficient = sv[..., 1] <= atol * sv[..., 0] + 2 * eps * noise
+    return finite & (negative | (n_pos < 3) | rank_deficient)
+
+
+@functools.partial(jax.jit, static_argnames=("batch", "center"))
+def _degenerate_jit(src, dst, w, tol, batch, center):
+    return _degenerate(*_broadcast(src, dst, w, batch), center, tol[0], tol[1])
+
+
+def _degenerate_tol(dtype, atol=None):
+    """(atol, eps) of the input dtype (its rounding is the noise), as a traced array."""
+    atol = default_atol(dtype) if atol is None else atol
+    return jnp.asarray([atol, float(jnp.finfo(dtype).eps)], compute_dtype(dtype))
 
 
 def fit_is_degenerate(
@@ -131,22 +276,35 @@ def fit_is_degenerate(
 ) -> Bool[Array, " *batch"]:
     r"""Report whether a point-correspondence fit is degenerate (rotation not unique).
 
-    A fit is flagged degenerate when fewer than 3 points have positive weight, or the
-    weighted cross-covariance
+    A fit is flagged degenerate when fewer than 3 points have positive weight (so also for
+    N = 0 and all-zero weights), when a weight is negative (no least-squares problem is
+    defined), or when the weighted cross-covariance
 
     $$H = \frac{1}{\sum_i w_i} \sum_i w_i (\mathrm{dst}_i - \bar d)
     (\mathrm{src}_i - \bar s)^T$$
 
     has rank < 2 (all points collinear or coincident), judged from its singular values
     $\sigma_1 \ge \sigma_2 \ge \sigma_3$ as
-    $\sigma_2 \le \mathrm{atol}\,(\sigma_1 + \sqrt{m_\mathrm{src} m_\mathrm{dst}})$,
-    where $m$ are the uncentred weighted second moments $\sum_i w_i |x_i|^2 / \sum_i w_i$.
+
+    $$\sigma_2 \le \mathrm{atol}\,\sigma_1 + 2\varepsilon\,\big(m_\mathrm{src}\,\rho_\mathrm{dst}
+    + m_\mathrm{dst}\,\rho_\mathrm{src}\big),$$
+
+    where $m = (\sum_i w_i |x_i|^2 / \sum_i w_i)^{1/2}$ is the RMS magnitude of a point set,
+    $\rho$ the same for the centred points (its spread) and $\varepsilon$ the machine
+    epsilon of the input dtype. The first term is a relative rank test; the second is 4
+    times the rounding noise that rounding the points to the input dtype puts into $H$:
+    coincident or collinear points far from the origin, whose centred spread is only
+    rounding noise, are flagged, while a well-spread cloud is not, however far from the
+    origin it lies (while its spread is well above the rounding of its coordinates). The
+    test is invariant to rescaling either point set or the weights (by any factor that
+    keeps the values normal and finite).
 
     With `center=True` (the default) $\bar s, \bar d$ are the weighted centroids: this is
     the matrix that `umeyama` and `fit_rotation(..., with_translation=True)` use, and it is
     also what `fit_rotation` reports for rotation-only fits (conservatively: a line of
     points that misses the origin still fixes a rotation about the origin, but is flagged).
-    With `center=False`, $\bar s = \bar d = 0$: the matrix that `kabsch` and `horn` use.
+    With `center=False`, $\bar s = \bar d = 0$ (so $\rho = m$): the matrix that `kabsch`
+    and `horn` use.
 
     **Arguments:**
 
@@ -154,22 +312,42 @@ def fit_is_degenerate(
     - `dst`: destination points, shape `(..., N, 3)`.
     - `weights`: optional non-negative weights, shape `(..., N)`.
     - `center`: whether to subtract the weighted centroids first. Keyword-only.
-    - `atol`: relative rank tolerance; defaults to `1e-10` in float64 and `1e-5` in float32.
-        Keyword-only.
+    - `atol`: relative rank tolerance; defaults to `1e-10` in float64, `1e-5` in float32
+        and 8 ulp in half precision (see `default_atol`). Keyword-only.
 
     **Returns:**
 
-    A boolean array of shape `(...)`. NaN input gives `False` (use `jnp.isfinite` for that).
+    A boolean array of shape `(...)`. A negative weight gives `True` (no rotation is
+    determined); inf/NaN anywhere in a problem gives `False` (use `jnp.isfinite` for that).
     """
-    src, dst, w = _points_input("fit_is_degenerate", src, dst, weights)
-    if atol is None:
-        atol = default_atol(src.dtype)
-    return _degenerate_from_points(src, dst, w, center, atol)
+    src, dst, w, batch = _check_points("fit_is_degenerate", src, dst, weights)
+    tol = _degenerate_tol(src.dtype, atol)
+    return _degenerate_jit(*_in_compute_dtype(src, dst, w), tol, batch, bool(center))
 
 
 # --------------------------------------------------------------------------------------
 # Closed forms
 # --------------------------------------------------------------------------------------
+
+
+def _prepared(src, dst, w):
+    """Sanitised problems at unit magnitude (each point set and the weights rescaled
+    separately), their validity and the exponents of the two point sets."""
+    ok = _valid(src, dst, w)
+    src, dst, w = _sanitize(ok, src, dst, w)
+    e_src = _point_exponent(src, w)
+    e_dst = _point_exponent(dst, w)
+    src = _times_pow2(src, -e_src[..., None, None])
+    dst = _times_pow2(dst, -e_dst[..., None, None])
+    return ok, src, dst, _unit_weights(w), e_src, e_dst
+
+
+@functools.partial(jax.jit, static_argnames=("batch", "center"))
+def _kabsch_jit(src, dst, w, batch, center):
+    ok, src, dst, w, _, _ = _prepared(*_broadcast(src, dst, w, batch))
+    h = _weighted_moments(src, dst, w, center)[-1]
+    h = jnp.where(ok[..., None, None], h, jnp.eye(3, dtype=h.dtype))
+    return jnp.where(ok[..., None, None], polar_rotation(h), jnp.nan)
 
 
 def kabsch(
@@ -203,18 +381,20 @@ def kabsch(
     **Returns:**
 
     Rotation matrices $R$ of shape `(..., 3, 3)` with `dst ≈ R @ src` (always a proper
-    rotation). For degenerate input (see `fit_is_degenerate`: fewer than 3 points, or
-    collinear/coincident points) the minimiser is not unique and one of them is returned
-    (still a proper rotation); NaN input gives NaN. Differentiable, also where singular
-    values repeat; at degenerate input the derivative is a pseudo-inverse (finite).
+    rotation), in the dtype of the input. For degenerate input (see `fit_is_degenerate`:
+    one or two points with positive weight, or collinear/coincident points) the minimiser
+    is not unique and one of them is returned (still a proper rotation). Input that defines
+    no fit (inf/NaN, a negative weight, no positive weight, N = 0) gives NaN.
+    Differentiable, also where singular values repeat; at degenerate input the derivative
+    is a pseudo-inverse (finite).
     """
-    src, dst, w = _points_input("kabsch", src, dst, weights)
-    h = _weighted_moments(src, dst, w, center)[-1]
+    src, dst, w, batch = _check_points("kabsch", src, dst, weights)
     # Kabsch 1976 / Arun et al. 1987 / Umeyama 1991: argmax_R tr(Rᵀ H) over SO(3) is
     # U diag(1, 1, d) Vᵀ with d = det(U Vᵀ). Without the last-axis flip the maximiser over
     # O(3) may be a reflection (det -1); diag(1, 1, -1) is the 3-D counterpart of the notes'
     # reflection T_alpha, composed in so that det R = +1 (see `project_to_rotation`).
-    return polar_rotation(h)
+    r = _kabsch_jit(*_in_compute_dtype(src, dst, w), batch, bool(center))
+    return r.astype(src.dtype)
 
 
 def _horn_matrix(src, dst, w):
@@ -229,8 +409,18 @@ def _horn_matrix(src, dst, w):
     zeros = jnp.zeros(src.shape[:-1] + (1,), src.dtype)
     t_src = quat_right_matrix(jnp.concatenate([zeros, src], axis=-1))
     t_dst = quat_left_matrix(jnp.concatenate([zeros, dst], axis=-1))
-    n = jnp.einsum("...k,...kji,...kjl->...il", w, t_src, t_dst)
+    n = jnp.einsum("...kji,...kjl->...il", w[..., None, None] * t_src, t_dst)
     return 0.5 * (n + jnp.swapaxes(n, -1, -2))
+
+
+@functools.partial(jax.jit, static_argnames=("batch", "center"))
+def _horn_jit(src, dst, w, batch, center):
+    ok, src, dst, w, _, _ = _prepared(*_broadcast(src, dst, w, batch))
+    _, wsafe, _, _, src_c, dst_c, _ = _weighted_moments(src, dst, w, center)
+    n = _horn_matrix(src_c, dst_c, w / wsafe[..., None])
+    n = jnp.where(ok[..., None, None], n, jnp.eye(4, dtype=n.dtype))
+    q = quat_canonicalize(top_eigenvector(n))
+    return jnp.where(ok[..., None], q, jnp.nan)
 
 
 def horn(
@@ -265,22 +455,22 @@ def horn(
     **Returns:**
 
     Canonical unit quaternions `[w, x, y, z]` of shape `(..., 4)` with
-    `dst ≈ quat_rotate(q, src)`. For degenerate input (see `fit_is_degenerate`) the top
-    eigenvalue is repeated and some unit quaternion from its eigenspace is returned (a
-    minimiser, not unique); NaN input gives NaN. Differentiable; at a repeated top
-    eigenvalue the derivative is a pseudo-inverse (finite).
+    `dst ≈ quat_rotate(q, src)`, in the dtype of the input. For degenerate input (see
+    `fit_is_degenerate`) the top eigenvalue is repeated and some unit quaternion from its
+    eigenspace is returned (a minimiser, not unique). Input that defines no fit (inf/NaN,
+    a negative weight, no positive weight, N = 0) gives NaN. Differentiable; at a repeated
+    top eigenvalue the derivative is a pseudo-inverse (finite).
     """
-    src, dst, w = _points_input("horn", src, dst, weights)
-    _, wsafe, _, _, src_c, dst_c, _ = _weighted_moments(src, dst, w, center)
-    n = _horn_matrix(src_c, dst_c, w / wsafe[..., None])
-    return quat_canonicalize(top_eigenvector(n))
+    src, dst, w, batch = _check_points("horn", src, dst, weights)
+    q = _horn_jit(*_in_compute_dtype(src, dst, w), batch, bool(center))
+    return q.astype(src.dtype)
 
 
 def _umeyama_core(src, dst, w, center: bool, with_scale: bool):
     _, wsafe, mu_src, mu_dst, src_c, _, h = _weighted_moments(src, dst, w, center)
     r = polar_rotation(h)
     if with_scale:
-        var_src = jnp.einsum("...n,...ni,...ni->...", w, src_c, src_c) / wsafe
+        var_src = _weighted_rms(w / wsafe[..., None], src_c) ** 2
         # tr(R^T H) = s1 + s2 + d s3 >= 0; zero-variance src leaves the scale undefined.
         ok = var_src > 0
         s = jnp.where(
@@ -290,6 +480,27 @@ def _umeyama_core(src, dst, w, center: bool, with_scale: bool):
         s = jnp.ones(r.shape[:-2], r.dtype)
     t = mu_dst - s[..., None] * jnp.einsum("...ij,...j->...i", r, mu_src)
     return r, t, s
+
+
+@functools.partial(jax.jit, static_argnames=("batch", "with_scale"))
+def _umeyama_jit(src, dst, w, batch, with_scale):
+    ok, src, dst, w, e_src, e_dst = _prepared(*_broadcast(src, dst, w, batch))
+    if not with_scale:
+        # s = 1 is not invariant to rescaling one set alone: use one exponent for both.
+        e = jnp.maximum(e_src, e_dst)
+        src = _times_pow2(src, (e_src - e)[..., None, None])
+        dst = _times_pow2(dst, (e_dst - e)[..., None, None])
+        e_src = e_dst = e
+    r, t, s = _umeyama_core(src, dst, w, True, with_scale)
+    if with_scale:
+        # dst = s R src + t  <=>  dst' = s 2^(e_src - e_dst) R src' + t 2^-e_dst
+        s = _times_pow2(s, e_dst - e_src)
+    t = _times_pow2(t, e_dst[..., None])
+    return (
+        jnp.where(ok[..., None, None], r, jnp.nan),
+        jnp.where(ok[..., None], t, jnp.nan),
+        jnp.where(ok, s, jnp.nan),
+    )
 
 
 def umeyama(
@@ -322,12 +533,14 @@ def umeyama(
     **Returns:**
 
     A tuple `(R, t, s)` of shapes `(..., 3, 3)`, `(..., 3)`, `(...)` with
-    `dst ≈ s * R @ src + t`. For degenerate input (see `fit_is_degenerate`) `R` is one of
-    many minimisers (a proper rotation); if all `src` points coincide the scale is
-    undefined and `s` (and so `t`) is NaN. NaN input gives NaN.
+    `dst ≈ s * R @ src + t`, in the dtype of the input. For degenerate input (see
+    `fit_is_degenerate`) `R` is one of many minimisers (a proper rotation); if all `src`
+    points coincide the scale is undefined and `s` (and so `t`) is NaN. Input that defines
+    no fit (inf/NaN, a negative weight, no positive weight, N = 0) gives NaN in all three.
     """
-    src, dst, w = _points_input("umeyama", src, dst, weights)
-    return _umeyama_core(src, dst, w, True, with_scale)
+    src, dst, w, batch = _check_points("umeyama", src, dst, weights)
+    out = _umeyama_jit(*_in_compute_dtype(src, dst, w), batch, bool(with_scale))
+    return tuple(x.astype(src.dtype) for x in out)
 
 
 # --------------------------------------------------------------------------------------
@@ -389,9 +602,16 @@ FIT_MESSAGES: tuple[tuple[str, str], ...] = (
     ("nonfinite", "non-finite (inf or NaN) values appeared during the solve"),
     (
         "nonfinite_input",
-        "the input contains inf or NaN (or a non-positive loss_scale); no fit was attempted",
+        "invalid input: a non-finite value (inf or NaN), a negative weight, no positive "
+        "weight (all weights zero, or no points) or a non-positive loss_scale; no fit was "
+        "attempted and the outputs are NaN",
     ),
     ("linear_solver_failure", "a linear solve inside the solver failed"),
+    (
+        "tolerance_not_met",
+        "the solver stopped, but a Newton step from its solution is larger than "
+        "atol + rtol * |y|: the tolerances are finer than rounding allows for this problem",
+    ),
 )
 _CODE = {name: i for i, (name, _) in enumerate(FIT_MESSAGES)}
 
@@ -412,7 +632,8 @@ def _result_code(result) -> Int[Array, ""]:
 class FitResult(eqx.Module):
     r"""The result of `fit_rotation`, a pytree (safe to return from `jit` and `vmap`).
 
-    Under `jax.vmap` (or for batched input) every field gains the batch axes.
+    Under `jax.vmap` (or for batched input) every field gains the batch axes. The float
+    fields have the dtype of the input points.
 
     The fitted model is `dst ≈ scale * matrix @ src + translation`.
 
@@ -425,17 +646,22 @@ class FitResult(eqx.Module):
     - `cost`: the robust cost $\sum_i w_i \rho(|e_i|)$ at the solution, with
         $e_i = s R\,\mathrm{src}_i + t - \mathrm{dst}_i$ and $\rho(r) = r^2/2$ for
         `"l2"`; shape `(...)`.
-    - `rms`: weighted RMS residual $\sqrt{\sum_i w_i |e_i|^2 / \sum_i w_i}$, shape `(...)`.
+    - `rms`: weighted RMS residual $\sqrt{\sum_i w_i |e_i|^2 / \sum_i w_i}$, shape `(...)`
+        (invariant to scaling the weights, and so is its gradient).
     - `loss_scale`: the loss scale $c$ used (the default estimate or the one passed in;
         `nan` for `"l2"`), shape `(...)`.
-    - `num_steps`: number of solver steps, int, shape `(...)`.
-    - `converged`: bool, shape `(...)`: the solver succeeded (`message == 0`).
+    - `num_steps`: number of steps of the solver (not counting the final Newton
+        refinement, see `fit_rotation`), int, shape `(...)`.
+    - `converged`: bool, shape `(...)`: `message == 0`, i.e. the solver succeeded *and*
+        the tolerances asked for are met at the returned solution (see `fit_rotation`).
     - `message`: int32 result code, shape `(...)`; see `FitResult.message_text` and
         `FIT_MESSAGES`: 0 successful, 1 max_steps_reached, 2 divergence, 3 nonfinite
-        (during the solve), 4 nonfinite_input (inf/NaN in the input, or a non-positive
-        `loss_scale`: the outputs are NaN), 5 linear_solver_failure.
-    - `degenerate`: bool, shape `(...)`: the rotation is not determined by the data
-        (see `fit_is_degenerate`).
+        (during the solve), 4 nonfinite_input (invalid input: inf/NaN, a negative weight,
+        no positive weight or no points, or a non-positive `loss_scale`; the outputs are
+        NaN), 5 linear_solver_failure, 6 tolerance_not_met (the solver stopped but the
+        tolerances are not met: they are finer than rounding allows).
+    - `degenerate`: bool, shape `(...)`: the rotation is not determined by the data;
+        always equal to `fit_is_degenerate(src, dst, weights)`.
     """
 
     quat: Float[Array, "*batch 4"]
@@ -464,26 +690,127 @@ def _x64_enabled() -> bool:
     return jnp.result_type(float) == jnp.float64
 
 
+class _Structure(eqx.Module):
+    """Shapes and dtypes of a pytree of arrays, without sharding annotations."""
+
+    treedef: Any = eqx.field(static=True)
+    shapes: tuple = eqx.field(static=True)
+    dtypes: tuple = eqx.field(static=True)
+
+
+def _structure(tree) -> _Structure:
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    return _Structure(
+        treedef, tuple(tuple(x.shape) for x in leaves), tuple(jnp.dtype(x.dtype) for x in leaves)
+    )
+
+
+class _DenseQR(lx.AbstractLinearSolver):
+    """Least squares by a dense QR factorisation, as `lineax.QR`, but comparing no pytree
+    structures. Workaround (lineax 0.1.1, JAX 0.10): `lineax.QR` checks the vector against
+    the operator's stored structure, and under `pmap`/`shard_map` that structure carries a
+    sharding annotation the vector has lost, so every solve there raises."""
+
+    def init(self, operator, options):
+        del options
+        return (
+            operator.as_matrix(),
+            _structure(operator.in_structure()),
+            _structure(operator.out_structure()),
+        )
+
+    def compute(self, state, vector, options):
+        del options
+        a, in_structure, _ = state
+        b = jnp.concatenate(
+            [jnp.ravel(x).astype(a.dtype) for x in jax.tree_util.tree_leaves(vector)]
+        )
+        m, n = a.shape
+        if m >= n:  # least squares
+            q, r = jnp.linalg.qr(a)
+            x = jax.scipy.linalg.solve_triangular(r, q.T @ b)
+        else:  # minimum norm
+            q, r = jnp.linalg.qr(a.T)
+            x = q @ jax.scipy.linalg.solve_triangular(r, b, trans="T")
+        leaves, offset = [], 0
+        for shape, dtype in zip(in_structure.shapes, in_structure.dtypes, strict=True):
+            size = math.prod(shape)
+            leaves.append(x[offset : offset + size].reshape(shape).astype(dtype))
+            offset += size
+        return jax.tree_util.tree_unflatten(in_structure.treedef, leaves), lx.RESULTS.successful, {}
+
+    def transpose(self, state, options):
+        a, in_structure, out_structure = state
+        return (a.T, out_structure, in_structure), {}
+
+    def conj(self, state, options):
+        return state, {}
+
+    def assume_full_rank(self):
+        return True
+
+
+def _cayley(delta):
+    """The rotation matrix of Gibbs vector delta/2 (the Cayley map; Rodrigues 1840):
+    (I - S)^-1 (I + S) = I + 2 (S + S^2) / (1 + |v|^2) with S = S_v, v = delta/2. It equals
+    exp(S_delta) to second order at 0 and is rational, so its derivatives are cheap."""
+    v = 0.5 * delta
+    sv = skew(v)
+    return jnp.eye(3, dtype=delta.dtype) + (2.0 / (1.0 + v @ v)) * (sv + sv @ sv)
+
+
+def _masked_median(x, mask):
+    """Median of the entries of the 1-D `x` where `mask`; NaN if there are none."""
+    n = x.shape[-1]
+    if n == 0:
+        return jnp.array(jnp.nan, x.dtype)
+    k = jnp.sum(mask)
+    xs = jnp.sort(jnp.where(mask, x, jnp.inf))
+    lo = xs[jnp.clip((k - 1) // 2, 0, n - 1)]
+    hi = xs[jnp.clip(k // 2, 0, n - 1)]
+    return jnp.where(k > 0, 0.5 * (lo + hi), jnp.nan)
+
+
 def _fit_single(
-    src, dst, w, init_q, loss_scale, *, loss, with_translation, with_scale, solver, max_steps
+    src,
+    dst,
+    w,
+    init_q,
+    loss_scale,
+    degenerate_tol,
+    *,
+    loss,
+    with_translation,
+    with_scale,
+    solver,
+    max_steps,
+    rtol,
+    atol,
 ):
     dtype = src.dtype
-    finite = jnp.all(jnp.isfinite(src)) & jnp.all(jnp.isfinite(dst)) & jnp.all(jnp.isfinite(w))
+    valid = _valid(src, dst, w)
     if init_q is not None:
-        finite = finite & jnp.all(jnp.isfinite(init_q))
+        valid = valid & jnp.all(jnp.isfinite(init_q))
     if loss_scale is not None:
-        finite = finite & jnp.isfinite(loss_scale) & (loss_scale > 0)
-    # A non-finite problem is swapped for a trivial one (all-zero weights, residual 0) so
+        valid = valid & jnp.isfinite(loss_scale) & (loss_scale > 0)
+    degenerate = _degenerate(src, dst, w, True, degenerate_tol[0], degenerate_tol[1])
+    # An invalid problem is swapped for a trivial one (all-zero weights, residual 0) so
     # that it cannot keep a batched while-loop spinning; its outputs are set to NaN below.
-    src = jnp.where(finite, src, 0.0)
-    dst = jnp.where(finite, dst, 0.0)
-    w = jnp.where(finite, w, 0.0)
+    src, dst, w = _sanitize(valid, src, dst, w)
     if init_q is not None:
-        init_q = jnp.where(finite, init_q, jnp.array([1.0, 0.0, 0.0, 0.0], dtype))
+        init_q = jnp.where(valid, init_q, jnp.array([1.0, 0.0, 0.0, 0.0], dtype))
     if loss_scale is not None:
-        loss_scale = jnp.where(finite, loss_scale, 1.0)
+        loss_scale = jnp.where(valid, loss_scale, 1.0)
 
-    degenerate = _degenerate_from_points(src, dst, w, True, default_atol(dtype)) & finite
+    # ---- unit magnitude: one exponent for both point sets (a rigid fit and the loss scale
+    # are not invariant to rescaling one set alone), one for the weights.
+    e_pts = jnp.maximum(_point_exponent(src, w), _point_exponent(dst, w))
+    e_w = _weight_exponent(w)
+    src = _times_pow2(src, -e_pts)
+    dst = _times_pow2(dst, -e_pts)
+    w = _times_pow2(w, -e_w)
+    if loss_scale is not None:
+        loss_scale = _times_pow2(loss_scale, -e_pts)
 
     # ---- base point (warm start). Everything here is a reparametrisation of the same
     # minimum, so it is excluded from differentiation: the implicit function theorem at a
@@ -491,24 +818,21 @@ def _fit_single(
     _, wsafe, mu_src, mu_dst, _, dst_c, _ = jax.lax.stop_gradient(
         _weighted_moments(src, dst, w, with_translation)
     )
-    length = jnp.sqrt(jnp.sum(w * jnp.sum(dst_c * dst_c, axis=-1)) / wsafe)
+    length = _weighted_rms(w / wsafe, dst_c)
     length = jnp.where(length > 0, length, 1.0)
     c_floor = jnp.sqrt(jnp.finfo(dtype).eps) * length
 
     def closed_form(weights):
-        if init_q is None:
-            r, t, s = _umeyama_core(src, dst, weights, with_translation, with_scale)
+        _, ws, ms, md, sc, _, hh = _weighted_moments(src, dst, weights, with_translation)
+        r = polar_rotation(hh) if init_q is None else quat_to_matrix(init_q)
+        if with_scale:
+            var = _weighted_rms(weights / ws, sc) ** 2
+            s = jnp.trace(r.T @ hh) / jnp.where(var > 0, var, 1.0)
+            # an undefined scale (coincident src points) starts at 1
+            s = jnp.where(jnp.isfinite(s) & (s > 0), s, 1.0)
         else:
-            r = quat_to_matrix(init_q)
-            _, ws, ms, md, sc, _, hh = _weighted_moments(src, dst, weights, with_translation)
-            if with_scale:
-                var = jnp.sum(weights * jnp.sum(sc * sc, axis=-1)) / ws
-                s = jnp.trace(r.T @ hh) / jnp.where(var > 0, var, 1.0)
-            else:
-                s = jnp.ones((), dtype)
-            t = md - s * (r @ ms)
-        s = jnp.where(jnp.isfinite(s) & (s > 0), s, 1.0)
-        return r, t, s
+            s = jnp.ones((), dtype)
+        return r, md - s * (r @ ms), s
 
     def residual_norms2(r, t, s):
         e = s * (src @ r.T) + t - dst
@@ -517,7 +841,7 @@ def _fit_single(
     def estimate_scale(r2):
         if loss_scale is not None:
             return loss_scale
-        med = jnp.nanmedian(jnp.where(w > 0, jnp.sqrt(r2), jnp.nan))
+        med = _masked_median(jnp.sqrt(r2), w > 0)
         c = _LOSS_SCALE_FACTOR[loss] * med / _CHI3_MEDIAN
         return jnp.where(jnp.isfinite(c) & (c > c_floor), c, c_floor)
 
@@ -542,31 +866,44 @@ def _fit_single(
     c_used = c if loss_scale is not None else jax.lax.stop_gradient(c)
     q0 = matrix_to_quat(r0)
 
-    # ---- parameters: R = R0 exp(delta) (tangent space about R0, NaN-free at delta = 0),
-    # s = s0 exp(sigma) (stays positive), t = mu_dst + L tau - s R mu_src (tau dimensionless).
-    y0 = {"rot": jnp.zeros(3, dtype)}
+    # ---- parameters y = (delta, tau, sigma): R = R0 C(delta) (a chart about R0, C the
+    # Cayley map, NaN-free and without a redundant direction), t = mu_dst + L tau - s R mu_src
+    # (tau dimensionless), s = s0 exp(sigma) (stays positive).
+    parts = [jnp.zeros(3, dtype)]
     if with_translation:
-        y0["trans"] = (t0 - mu_dst + s0 * (r0 @ mu_src)) / length
+        parts.append((t0 - mu_dst + s0 * (r0 @ mu_src)) / length)
     if with_scale:
-        y0["log_scale"] = jnp.zeros((), dtype)
+        parts.append(jnp.zeros(1, dtype))
+    y0 = jnp.concatenate(parts)
 
     def transform(y, base):
         r0_, s0_, length_, _ = base
-        r = r0_ @ rotvec_to_matrix(y["rot"])
-        s = s0_ * jnp.exp(y["log_scale"]) if with_scale else s0_
-        tau = length_ * y["trans"] if with_translation else jnp.zeros_like(y["rot"])
+        r = r0_ @ _cayley(y[:3])
+        s = s0_ * jnp.exp(y[-1]) if with_scale else s0_
+        tau = length_ * y[3:6] if with_translation else jnp.zeros(3, y.dtype)
         return r, s, tau
 
-    def residuals(y, args):
+    def weighted_errors(y, args):
+        """(e_i / L, w_i / sum w, g_i^2): the cost is 1/2 sum_i of their product."""
         src_c_, dst_c_, w_, c_, base = args
         r, s, tau = transform(y, base)
         e = s * (src_c_ @ r.T) + tau - dst_c_
         if loss == "l2":
-            g = jnp.ones_like(w_)
+            g2 = jnp.ones_like(w_)
         else:
-            g = jnp.sqrt(_g_squared(loss, jnp.sum(e * e, axis=-1) / (c_ * c_)))
+            g2 = _g_squared(loss, jnp.sum(e * e, axis=-1) / (c_ * c_))
         length_, wsafe_ = base[2], base[3]
-        return (jnp.sqrt(w_ / wsafe_) * g)[:, None] * e / length_
+        return e / length_, w_ / wsafe_, g2
+
+    def residuals(y, args):
+        e, wn, g2 = weighted_errors(y, args)
+        # sqrt(wn) is constant in y and g2 > 0: the Jacobian is finite at zero weights
+        return (jnp.sqrt(wn) * jnp.sqrt(g2))[:, None] * e
+
+    def cost_fn(y, args):
+        # not through `residuals`: sqrt(wn) has no derivative at a zero weight
+        e, wn, g2 = weighted_errors(y, args)
+        return 0.5 * jnp.sum(wn * g2 * jnp.sum(e * e, axis=-1))
 
     base = (r0, s0 if with_scale else jnp.ones((), dtype), length, wsafe)
     # src_c/dst_c carry stop-gradient centroids: recompute them from the differentiable
@@ -581,14 +918,43 @@ def _fit_single(
     def cast(tree, to):
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x).astype(to), tree)
 
-    args_s = cast(args, solve_dtype)
+    # The solver only ever sees constants: the derivative is attached below (implicit
+    # function theorem), so no tangent or cotangent goes through optimistix's loops.
+    args_s = cast(jax.lax.stop_gradient(args), solve_dtype)
     sol = optx.least_squares(
         residuals, solver, cast(y0, solve_dtype), args_s, max_steps=max_steps, throw=False
     )
-    y = cast(sol.value, dtype)
+    solver_ok = sol.result == optx.RESULTS.successful
+
+    # ---- Newton refinement, convergence test and derivative. The solver's own test (a
+    # small accepted step) is also met once its step acceptance, which compares cost
+    # values, can no longer resolve the minimum (about sqrt(eps) relative); the gradient
+    # resolves it to about eps. So a full Newton step on the cost follows, then a second
+    # (chord) step with the same Hessian H: that step is the remaining error, `converged`
+    # requires it to be within atol + rtol |y| (optimistix's Cauchy test), and its
+    # derivative is the implicit-function derivative dy = -H^+ d(grad_y cost).
+    grad_fn = jax.grad(cost_fn)
+    p = y0.shape[0]
+    y_star = sol.value
+    g, hvp = jax.linearize(lambda y_: grad_fn(y_, args_s), y_star)
+    hess = jax.vmap(hvp)(jnp.eye(p, dtype=solve_dtype))
+    lam, vec = jnp.linalg.eigh(0.5 * (hess + hess.T))
+    scale = jnp.max(jnp.abs(lam))
+    h_pinv = vec @ (safe_reciprocal(lam, scale)[:, None] * vec.T)  # pseudo-inverse
+    # Steps are taken only at a minimum the solver reported: H positive semi-definite (the
+    # singular directions of a degenerate problem get no step).
+    take = solver_ok & (lam[0] >= -64 * jnp.finfo(lam.dtype).eps * scale)
+    step = -(h_pinv @ g)
+    y = jnp.where(take & jnp.all(jnp.isfinite(step)), y_star + step, y_star)
+    chord = -(h_pinv @ grad_fn(y, cast(args, solve_dtype)))
+    chord_value = jax.lax.stop_gradient(chord)
+    small = jnp.all(jnp.abs(chord_value) <= atol + rtol * jnp.abs(y))
+    take = take & jnp.all(jnp.isfinite(chord_value))
+    y = cast(y + jnp.where(take, chord, chord - chord_value), dtype)
 
     _, s, tau = transform(y, base)
-    quat = quat_multiply(q0, rotvec_to_quat(y["rot"]))
+    # the quaternion of _cayley(delta) is (1, delta/2) normalised
+    quat = quat_multiply(q0, jnp.concatenate([jnp.ones(1, dtype), 0.5 * y[:3]]))
     quat = quat_canonicalize(quat_normalize(quat))
     matrix = quat_to_matrix(quat)
     if with_translation:
@@ -597,27 +963,104 @@ def _fit_single(
         t = jnp.zeros(3, dtype)
     r2 = residual_norms2(matrix, t, s)
     cost = jnp.sum(w * _rho(loss, r2, c_used))
-    rms = jnp.sqrt(jnp.sum(w * r2) / wsafe)
+    # The normaliser is differentiated too: rms is invariant to scaling the weights.
+    wsum = jnp.sum(w)
+    rms = safe_sqrt(jnp.sum(w * r2) / jnp.where(wsum > 0, wsum, 1.0))
 
-    code = jnp.where(finite, _result_code(sol.result), _CODE["nonfinite_input"])
+    code = _result_code(sol.result)
+    code = jnp.where((code == 0) & ~small, _CODE["tolerance_not_met"], code)
+    code = jnp.where(valid, code, _CODE["nonfinite_input"]).astype(jnp.int32)
     nan = jnp.array(jnp.nan, dtype)
 
-    def bad_to_nan(x):
-        return jnp.where(finite, x, nan)
+    def out(x, *exponents):
+        """Back to the units of the input; NaN for invalid input."""
+        x = jnp.asarray(x, dtype)
+        for e in exponents:
+            x = _times_pow2(x, e)
+        return jnp.where(valid, x, nan)
 
     return FitResult(
-        quat=bad_to_nan(quat),
-        matrix=bad_to_nan(matrix),
-        translation=bad_to_nan(t),
-        scale=bad_to_nan(jnp.asarray(s, dtype)),
-        cost=bad_to_nan(cost),
-        rms=bad_to_nan(rms),
-        loss_scale=bad_to_nan(jnp.asarray(c_used, dtype)),
+        quat=out(quat),
+        matrix=out(matrix),
+        translation=out(t, e_pts),
+        scale=out(s),
+        cost=out(cost, e_pts, e_pts, e_w),
+        rms=out(rms, e_pts),
+        loss_scale=out(c_used, e_pts),
         num_steps=jnp.asarray(sol.stats["num_steps"], jnp.int32),
         converged=code == 0,
         message=code,
         degenerate=degenerate,
     )
+
+
+@eqx.filter_jit
+def _fit_jit(
+    src,
+    dst,
+    w,
+    init,
+    loss_scale,
+    degenerate_tol,
+    *,
+    batch,
+    loss,
+    with_translation,
+    with_scale,
+    solver,
+    rtol,
+    atol,
+    max_steps,
+):
+    """Everything of `fit_rotation` after validation, compiled once per configuration and
+    shape: the options are static (hashed), the arrays (in the compute dtype) traced."""
+    src, dst, w = _broadcast(src, dst, w, batch)
+    dtype = src.dtype
+    init_q = None
+    if init is not None:
+        if init.ndim >= 2 and init.shape[-2:] == (3, 3):
+            init_q = matrix_to_quat(init)
+        else:
+            init_q = quat_normalize(init)
+        init_q = jnp.broadcast_to(init_q, batch + (4,))
+    if loss_scale is not None:
+        loss_scale = jnp.broadcast_to(loss_scale, batch)
+    tol = default_atol(dtype)
+    if solver is None:
+        rtol = tol if rtol is None else rtol
+        atol = tol if atol is None else atol
+        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=_DenseQR())
+    else:
+        rtol = getattr(solver, "rtol", tol)
+        atol = getattr(solver, "atol", tol)
+
+    single = functools.partial(
+        _fit_single,
+        loss=loss,
+        with_translation=with_translation,
+        with_scale=with_scale,
+        solver=solver,
+        max_steps=max_steps,
+        rtol=rtol,
+        atol=atol,
+    )
+    inputs = (src, dst, w, init_q, loss_scale)
+    if not batch:
+        return single(*inputs, degenerate_tol)
+    if math.prod(batch) == 0:
+        # Nothing to solve (and optimistix's batched loops cannot run on empty batches):
+        # empty outputs of the right shapes.
+        structs = [
+            None if x is None else jax.ShapeDtypeStruct(x.shape[len(batch) :], x.dtype)
+            for x in inputs
+        ]
+        shapes = jax.eval_shape(single, *structs, degenerate_tol)
+        return jax.tree_util.tree_map(lambda s: jnp.zeros(batch + s.shape, s.dtype), shapes)
+    size = math.prod(batch)
+    flat = [None if x is None else x.reshape((size,) + x.shape[len(batch) :]) for x in inputs]
+    axes = tuple(None if x is None else 0 for x in flat) + (None,)
+    res = jax.vmap(single, in_axes=axes)(*flat, degenerate_tol)
+    return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), res)
 
 
 def fit_rotation(
@@ -650,16 +1093,27 @@ def fit_rotation(
 
     The solve starts from the closed form (`umeyama`, or `kabsch` without translation and
     scale; for the robust losses refined by 10 closed-form IRLS reweightings) and updates
-    it in the tangent space, $R = R_0 \exp(\delta)$ with $\delta \in \mathbb{R}^3$, so
-    there is no singularity at $\delta = 0$ and no redundant quaternion-norm direction.
-    The robust cost is handed to the least-squares solver through the residuals
-    $\sqrt{w_i}\, g_i\, e_i$ with $g_i^2 = 2\rho(r_i)/r_i^2$ (smooth, $=1$ at $r_i=0$).
+    it in a chart about it, $R = R_0\, C(\delta)$ with $\delta \in \mathbb{R}^3$ and the
+    Cayley map $C(\delta) = (I - S_{\delta/2})^{-1}(I + S_{\delta/2})$ ($= \exp(S_\delta)$
+    to second order), so there is no singularity at $\delta = 0$ and no redundant
+    quaternion-norm direction. The robust cost is handed to the least-squares solver
+    through the residuals $\sqrt{w_i}\, g_i\, e_i$ with $g_i^2 = 2\rho(r_i)/r_i^2$
+    (smooth, $=1$ at $r_i=0$). Where the solver succeeds and the Hessian $H$ of the cost is
+    positive semi-definite, a full Newton step on the cost follows, then a second (chord)
+    step with the same $H$: that last step is the remaining error, and `converged` means
+    that it is within `atol + rtol * |y|` in every component of the (dimensionless)
+    unknowns $y$, i.e. the tolerances asked for are met (otherwise `message` is 6,
+    tolerance_not_met: the tolerances are finer than rounding allows).
+
+    Compiled once per configuration and shape: an eager call runs one cached program (the
+    options are static, the arrays traced), so loops of eager calls (and of eager
+    `jax.grad` through it) neither recompile nor grow in memory.
 
     Nothing raises at run time (the solve uses `throw=False`): failures show up in
-    `converged` / `message`, so this is safe under `jax.vmap`. It is differentiable with
-    respect to `src`, `dst`, `weights` (and an explicit `loss_scale`) by implicit
-    differentiation (optimistix's default `ImplicitAdjoint`); the derivative is exact at a
-    converged, non-degenerate solution.
+    `converged` / `message`, so this is safe under `jax.vmap`, `jax.pmap` and `jax.jit`.
+    It is differentiable with respect to `src`, `dst`, `weights` (and an explicit
+    `loss_scale`) by the implicit function theorem at the returned solution; the
+    derivative is exact at a converged, non-degenerate solution.
 
     **Arguments:**
 
@@ -679,93 +1133,85 @@ def fit_rotation(
     - `init`: optional initial rotation, a quaternion `(..., 4)` or a matrix `(..., 3, 3)`;
         default: the closed form.
     - `solver`: any optimistix least-squares solver (or minimiser) instance; default
-        `optimistix.LevenbergMarquardt(rtol, atol)`.
-    - `rtol`, `atol`: tolerances of the default solver (ignored if `solver` is given);
-        default `1e-10` in float64 and `1e-5` in float32. The unknowns are dimensionless
-        (radians, translation in units of the spread of `dst`, log-scale).
+        `optimistix.LevenbergMarquardt(rtol, atol)` with a dense QR linear solver (lineax's
+        own QR fails under `pmap`/`shard_map`, and so may a solver passed here).
+    - `rtol`, `atol`: tolerances of the default solver and of the convergence test
+        (ignored if `solver` is given: then the solver's own `rtol`, `atol` are used);
+        default `1e-10` in float64 and `1e-5` in float32 and half precision. The unknowns
+        are dimensionless (radians, translation in units of the spread of `dst`, log-scale).
     - `max_steps`: maximum number of solver steps.
 
     All options are keyword-only.
 
     **Returns:**
 
-    A `FitResult` whose fields have the batch shape `(...)`. NaN/inf input gives NaN
-    outputs with `converged=False` and `message == 4` (nonfinite_input). Degenerate input
-    (fewer than 3 points with positive weight, or collinear/coincident points; see
-    `fit_is_degenerate`) is fitted anyway and flagged with `degenerate=True`.
+    A `FitResult` whose fields have the batch shape `(...)` and whose float fields have
+    the dtype of the input (float16 and bfloat16 are computed in float32). Input that
+    defines no fit (inf/NaN, a negative weight, no positive weight (all-zero weights,
+    N = 0), a non-positive `loss_scale`) gives NaN outputs with `converged=False` and
+    `message == 4`. Degenerate input (one or two points with positive weight, or
+    collinear/coincident points; see `fit_is_degenerate`) is fitted anyway and flagged
+    with `degenerate=True`. The results are equivariant under rescaling the points (and
+    the cost under rescaling the weights) at any magnitude.
     """
     fn = "fit_rotation"
-    if loss not in _LOSSES:
+    if not isinstance(loss, str) or loss not in _LOSSES:
         raise ValueError(f"{fn}: `loss` must be one of {_LOSSES}, got {loss!r}")
-    src, dst, w = _points_input(fn, src, dst, weights)
+    src, dst, w, batch = _check_points(fn, src, dst, weights)
     dtype = src.dtype
-    batch = src.shape[:-2]
-    n = src.shape[-2]
 
-    init_q = None
     if init is not None:
         init = as_float(init, "init").astype(dtype)
         if init.ndim >= 2 and init.shape[-2:] == (3, 3):
-            init_q = matrix_to_quat(init)
+            init_batch = init.shape[:-2]
         elif init.ndim >= 1 and init.shape[-1] == 4:
-            init_q = quat_normalize(init)
+            init_batch = init.shape[:-1]
         else:
             raise ValueError(
                 f"{fn}: argument `init` must have shape (..., 4) or (..., 3, 3), "
                 f"got {_fmt_shape(init.shape)}"
             )
         try:
-            batch = np.broadcast_shapes(batch, init_q.shape[:-1])
+            batch = tuple(np.broadcast_shapes(batch, init_batch))
         except ValueError:
             raise ValueError(
                 f"{fn}: batch shape of `init` {_fmt_shape(init.shape)} does not broadcast with "
                 f"src {_fmt_shape(src.shape)}"
             ) from None
-        init_q = jnp.broadcast_to(init_q, batch + (4,))
     if loss_scale is not None and loss != "l2":
         if isinstance(loss_scale, (int, float)) and not loss_scale > 0:
             raise ValueError(f"{fn}: `loss_scale` must be positive, got {loss_scale}")
         loss_scale = as_float(loss_scale, "loss_scale").astype(dtype)
         try:
-            batch = np.broadcast_shapes(batch, loss_scale.shape)
+            batch = tuple(np.broadcast_shapes(batch, loss_scale.shape))
         except ValueError:
             raise ValueError(
                 f"{fn}: shape of `loss_scale` {_fmt_shape(loss_scale.shape)} does not "
                 f"broadcast with the batch shape of src {_fmt_shape(src.shape)}"
             ) from None
-        loss_scale = jnp.broadcast_to(loss_scale, batch)
     else:
         loss_scale = None
-    src = jnp.broadcast_to(src, batch + (n, 3))
-    dst = jnp.broadcast_to(dst, batch + (n, 3))
-    w = jnp.broadcast_to(w, batch + (n,))
-
-    if solver is None:
-        tol = default_atol(dtype)
-        solver = optx.LevenbergMarquardt(
-            rtol=tol if rtol is None else rtol, atol=tol if atol is None else atol
-        )
-    elif not isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
+    if solver is not None and not isinstance(
+        solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)
+    ):
         raise TypeError(
             f"{fn}: `solver` must be an optimistix least-squares solver or minimiser "
             f"instance, got {type(solver).__name__}"
         )
-
-    single = functools.partial(
-        _fit_single,
+    res = _fit_jit(
+        *_in_compute_dtype(src, dst, w, init, loss_scale),
+        _degenerate_tol(dtype),
+        batch=batch,
         loss=loss,
-        with_translation=with_translation,
-        with_scale=with_scale,
+        with_translation=bool(with_translation),
+        with_scale=bool(with_scale),
         solver=solver,
-        max_steps=max_steps,
+        rtol=None if rtol is None else float(rtol),
+        atol=None if atol is None else float(atol),
+        max_steps=int(max_steps),
     )
-    if not batch:
-        return single(src, dst, w, init_q, loss_scale)
-    size = int(np.prod(batch))
-    flat = [
-        None if x is None else x.reshape((size,) + x.shape[len(batch) :])
-        for x in (src, dst, w, init_q, loss_scale)
-    ]
-    axes = tuple(None if x is None else 0 for x in flat)
-    out = jax.vmap(single, in_axes=axes)(*flat)
-    return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
+    if res.quat.dtype == dtype:
+        return res
+    return jax.tree_util.tree_map(
+        lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, res
+    )
