@@ -164,6 +164,15 @@ def test_degenerate_far_from_origin():
         good = ~np.array(expect)
         err = angle_err(res.matrix[good], np.broadcast_to(rot, (good.sum(), 3, 3)))
         assert np.all(err < 1e-6), err
+    # ... and to rescaling one point set alone, or the weights
+    w = np.ones(src.shape[:-1])
+    for f_src, f_dst, f_w in [
+        (2.0**-900, 1.0, 1.0),
+        (1.0, 2.0**900, 2.0**-1000),
+        (3.0, 1e-7, 1e300),
+    ]:
+        deg = fit_is_degenerate(f_src * src, f_dst * dst, f_w * w)
+        assert np.asarray(deg).tolist() == expect, (f_src, f_dst, f_w)
     # float32: its own tolerance (1e-5), the same classes at offsets it resolves (0, 1e3)
     src32, dst32 = src[:8].astype(np.float32), dst[:8].astype(np.float32)
     assert np.asarray(fit_is_degenerate(src32, dst32)).tolist() == expect[:8]
@@ -237,6 +246,14 @@ def test_one_rule_for_bad_weights_and_values():
     ref = fit_rigid(src_ok, dst_ok, w_ok)
     valid = np.nonzero(~invalid)[0]
     np.testing.assert_array_equal(np64(fit.matrix)[valid], np64(ref.matrix)[valid])
+    # weights of any magnitude: the same fit, and the cost scales with them
+    for f in (2.0**-1000, 2.0**1000):
+        scaled = fit_rigid(src_ok, dst_ok, f * w_ok)
+        np.testing.assert_array_equal(np64(scaled.matrix), np64(ref.matrix))
+        np.testing.assert_allclose(np64(scaled.cost) / f, np64(ref.cost), rtol=1e-15)
+        np.testing.assert_array_equal(
+            np64(kabsch(src_ok, dst_ok, f * w_ok)), np64(kabsch(src_ok, dst_ok, w_ok))
+        )
     np.testing.assert_array_equal(
         np64(outs["kabsch"])[valid], np64(kabsch(src_ok, dst_ok, w_ok))[valid]
     )

@@ -726,10 +726,12 @@ class _DenseQR(lx.AbstractLinearSolver):
             [jnp.ravel(x).astype(a.dtype) for x in jax.tree_util.tree_leaves(vector)]
         )
         m, n = a.shape
-        if m >= n:  # least squares
-            q, r = jnp.linalg.qr(a)
-            x = jax.scipy.linalg.solve_triangular(r, q.T @ b)
-        else:  # minimum norm
+        if m >= n:
+            # least squares: A = QR, x = R^-1 Q^T b, with Q kept as Householder reflectors
+            h, taus = jnp.linalg.qr(a, mode="raw")
+            qtb = jax.lax.linalg.ormqr(h.T, taus, b[:, None], left=True, transpose=True)
+            x = jax.scipy.linalg.solve_triangular(h.T[:n], qtb[:n, 0])
+        else:  # minimum norm: A^T = QR, x = Q R^-T b
             q, r = jnp.linalg.qr(a.T)
             x = q @ jax.scipy.linalg.solve_triangular(r, b, trans="T")
         leaves, offset = [], 0
