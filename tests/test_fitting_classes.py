@@ -182,6 +182,32 @@ def test_degenerate_far_from_origin():
     assert bool(fit_is_degenerate(jitter, jitter, center=False))
 
 
+@pytest.mark.parametrize("batch", [(), (1,), (3, 1, 2, 1)], ids=["0d", "1", "3x1x2x1"])
+def test_batch_shapes(batch):
+    """Any leading batch shape: the same results as in a flat batch (to rounding: the
+    vectorised kernels differ), every field shaped like the batch; a single dst
+    broadcasts against the batch of src."""
+    size = int(np.prod(batch))
+    src, dst, _ = problems(8)  # (B, N, 3): the flat batch shares its compilation
+    flat = fit_rigid(src, dst)
+    src, dst = src[:size], dst[:size]
+    shaped = fit_rigid(src.reshape(batch + (N, 3)), dst.reshape(batch + (N, 3)))
+    for f in FLOAT_FIELDS + ("converged", "message", "degenerate"):
+        x, y = np.asarray(getattr(shaped, f)), np.asarray(getattr(flat, f))[:size]
+        assert x.shape == batch + y.shape[1:], f
+        np.testing.assert_allclose(np64(x).reshape(y.shape), np64(y), rtol=1e-13, err_msg=f)
+    k = kabsch(src.reshape(batch + (N, 3)), dst[0])  # dst broadcasts
+    assert k.shape == batch + (3, 3)
+    np.testing.assert_array_equal(np64(k).reshape(-1, 3, 3), np64(kabsch(src, dst[:1])))
+    assert horn(src.reshape(batch + (N, 3)), dst[0]).shape == batch + (4,)
+    assert [x.shape for x in umeyama(src.reshape(batch + (N, 3)), dst[0])] == [
+        batch + (3, 3),
+        batch + (3,),
+        batch,
+    ]
+    assert fit_is_degenerate(src.reshape(batch + (N, 3)), dst[0]).shape == batch
+
+
 # --------------------------------------------------------------------------------------
 # Input that defines no fit
 # --------------------------------------------------------------------------------------
