@@ -647,7 +647,8 @@ class FitResult(eqx.Module):
         $e_i = s R\,\mathrm{src}_i + t - \mathrm{dst}_i$ and $\rho(r) = r^2/2$ for
         `"l2"`; shape `(...)`.
     - `rms`: weighted RMS residual $\sqrt{\sum_i w_i |e_i|^2 / \sum_i w_i}$, shape `(...)`
-        (invariant to scaling the weights, and so is its gradient).
+        (invariant to scaling the weights, so its gradient with respect to them is
+        orthogonal to them).
     - `loss_scale`: the loss scale $c$ used (the default estimate or the one passed in;
         `nan` for `"l2"`), shape `(...)`.
     - `num_steps`: number of steps of the solver (not counting the final Newton
