@@ -287,7 +287,7 @@ MY_CASES = [
 ]
 # _fitting reads its points with `as_float(x, name)` without `fn=`: the coordinator passes
 # `fn=` there (see the cli helper's report); then these must pass and the marker goes.
-FN_NOT_YET_NAMED = {"kabsch", "horn", "umeyama", "fit_rotation", "fit_is_degenerate"}
+FN_NOT_YET_NAMED: set[str] = set()
 
 KIND_CASES = [
     pytest.param(
@@ -414,7 +414,7 @@ FLAG_CASES = [
     ("fit_rotation", (P, P), "with_translation"),
     ("fit_rotation", (P, P), "with_scale"),
 ]
-FLAG_NOT_YET_APPLIED = {name for name, _, _ in FLAG_CASES} - {"identify_euler_convention"}
+FLAG_NOT_YET_APPLIED: set[str] = set()
 
 
 @pytest.mark.parametrize(

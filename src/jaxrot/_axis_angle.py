@@ -9,6 +9,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._numerics import (
     check_broadcast,
+    check_flag,
     common_float,
     compute_dtype,
     eps,
@@ -38,6 +39,7 @@ _IDENTITY_AXIS = (1.0, 0.0, 0.0)
 def _unit_axis_and_angle(fn: str, axis, angle, degrees: bool):
     """Checked, promoted inputs: the axis normalised (zero, inf and NaN give NaN), the angle
     in radians, both in the compute dtype; and the dtype of the result."""
+    degrees = check_flag(fn, "degrees", degrees)
     axis = float_input(fn, "axis", axis, (3,))
     angle = float_input(fn, "angle", angle)
     check_broadcast(fn, ("axis", "angle"), axis.shape[:-1], angle.shape)
@@ -161,6 +163,7 @@ def quat_to_axis_angle(
 
     A tuple `(axis, angle)`: unit axes, shape `(..., 3)`, and angles, shape `(...)`.
     """
+    degrees = check_flag("quat_to_axis_angle", "degrees", degrees)
     q = float_input("quat_to_axis_angle", "q", q, (4,))
     return _quat_to_axis_angle(q.astype(compute_dtype(q.dtype)), q.dtype, degrees)
 
@@ -211,6 +214,7 @@ def matrix_to_axis_angle(
 
     A tuple `(axis, angle)`: unit axes, shape `(..., 3)`, and angles, shape `(...)`.
     """
+    degrees = check_flag("matrix_to_axis_angle", "degrees", degrees)
     R = float_input("matrix_to_axis_angle", "R", R, (3, 3))
     return _quat_to_axis_angle(matrix_to_quat(R.astype(compute_dtype(R.dtype))), R.dtype, degrees)
 

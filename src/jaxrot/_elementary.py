@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import float_input, sincos
+from ._numerics import check_flag, float_input, sincos
 
 
 def axis_rotation(axis: int, c, s):
@@ -32,6 +32,7 @@ def axis_rotation_entries(axis: int, c, s) -> list:
 
 
 def _elementary(fn: str, axis: int, angle, degrees: bool):
+    degrees = check_flag(fn, "degrees", degrees)
     angle = float_input(fn, "angle", angle)
     if degrees:
         angle = jnp.deg2rad(angle)

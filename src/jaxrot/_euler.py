@@ -7,6 +7,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ._elementary import axis_rotation_entries
 from ._numerics import (
+    check_flag,
     cos,
     default_atol,
     eps,
@@ -40,6 +41,7 @@ def parse_seq(fn: str, seq) -> tuple[tuple[int, int, int], bool]:
 
 
 def _angles(fn: str, angles, degrees: bool):
+    degrees = check_flag(fn, "degrees", degrees)
     angles = float_input(fn, "angles", angles, (3,))
     return jnp.deg2rad(angles) if degrees else angles
 
@@ -193,6 +195,7 @@ def quat_to_euler(
     Angles in the order of the letters of `seq`, shape `(..., 3)`.
     """
     axes, intrinsic = parse_seq("quat_to_euler", seq)
+    degrees = check_flag("quat_to_euler", "degrees", degrees)
     q = _normalize(float_input("quat_to_euler", "q", q, (4,)))
     return _euler_from_unit_quat(q, axes, intrinsic, degrees)
 
@@ -267,6 +270,7 @@ def matrix_to_euler(
     Angles in the order of the letters of `seq`, shape `(..., 3)`.
     """
     axes, intrinsic = parse_seq("matrix_to_euler", seq)
+    degrees = check_flag("matrix_to_euler", "degrees", degrees)
     R = float_input("matrix_to_euler", "R", R, (3, 3))
     # matrix_to_quat is already unit (or NaN): no second normalisation.
     return _euler_from_unit_quat(matrix_to_quat(R), axes, intrinsic, degrees)

@@ -38,6 +38,7 @@ from ._linalg import polar_rotation, skew, top_eigenvector
 from ._numerics import (
     _fmt_shape,
     as_float,
+    check_flag,
     common_float,
     compute_dtype,
     default_atol,
@@ -65,8 +66,8 @@ def _check_points(fn: str, src, dst, weights):
     """Validate `(..., N, 3)` point sets and `(..., N)` weights and promote them to one
     float dtype. Returns `(src, dst, weights or None, batch)`; raises `ValueError` at
     trace time."""
-    src = as_float(src, "src")
-    dst = as_float(dst, "dst")
+    src = as_float(src, "src", fn=fn)
+    dst = as_float(dst, "dst", fn=fn)
     for name, x in (("src", src), ("dst", dst)):
         if x.ndim < 2 or x.shape[-1] != 3:
             raise ValueError(
@@ -86,7 +87,7 @@ def _check_points(fn: str, src, dst, weights):
     if weights is None:
         src, dst = common_float(src, dst)
         return src, dst, None, tuple(batch)
-    w = as_float(weights, "weights")
+    w = as_float(weights, "weights", fn=fn)
     bad = w.ndim < 1 or w.shape[-1] != n
     if not bad:
         try:
@@ -322,7 +323,12 @@ def fit_is_degenerate(
     """
     src, dst, w, batch = _check_points("fit_is_degenerate", src, dst, weights)
     tol = _degenerate_tol(src.dtype, atol)
-    return _degenerate_jit(*_in_compute_dtype(src, dst, w), tol, batch, bool(center))
+    return _degenerate_jit(
+        *_in_compute_dtype(src, dst, w),
+        tol,
+        batch,
+        check_flag("fit_is_degenerate", "center", center),
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -393,7 +399,7 @@ def kabsch(
     # U diag(1, 1, d) Vᵀ with d = det(U Vᵀ). Without the last-axis flip the maximiser over
     # O(3) may be a reflection (det -1); diag(1, 1, -1) is the 3-D counterpart of the notes'
     # reflection T_alpha, composed in so that det R = +1 (see `project_to_rotation`).
-    r = _kabsch_jit(*_in_compute_dtype(src, dst, w), batch, bool(center))
+    r = _kabsch_jit(*_in_compute_dtype(src, dst, w), batch, check_flag("kabsch", "center", center))
     return r.astype(src.dtype)
 
 
@@ -462,7 +468,7 @@ def horn(
     top eigenvalue the derivative is a pseudo-inverse (finite).
     """
     src, dst, w, batch = _check_points("horn", src, dst, weights)
-    q = _horn_jit(*_in_compute_dtype(src, dst, w), batch, bool(center))
+    q = _horn_jit(*_in_compute_dtype(src, dst, w), batch, check_flag("horn", "center", center))
     return q.astype(src.dtype)
 
 
@@ -539,7 +545,9 @@ def umeyama(
     no fit (inf/NaN, a negative weight, no positive weight, N = 0) gives NaN in all three.
     """
     src, dst, w, batch = _check_points("umeyama", src, dst, weights)
-    out = _umeyama_jit(*_in_compute_dtype(src, dst, w), batch, bool(with_scale))
+    out = _umeyama_jit(
+        *_in_compute_dtype(src, dst, w), batch, check_flag("umeyama", "with_scale", with_scale)
+    )
     return tuple(x.astype(src.dtype) for x in out)
 
 
@@ -1164,7 +1172,7 @@ def fit_rotation(
     dtype = src.dtype
 
     if init is not None:
-        init = as_float(init, "init").astype(dtype)
+        init = as_float(init, "init", fn=fn).astype(dtype)
         if init.ndim >= 2 and init.shape[-2:] == (3, 3):
             init_batch = init.shape[:-2]
         elif init.ndim >= 1 and init.shape[-1] == 4:
@@ -1184,7 +1192,7 @@ def fit_rotation(
     if loss_scale is not None and loss != "l2":
         if isinstance(loss_scale, (int, float)) and not loss_scale > 0:
             raise ValueError(f"{fn}: `loss_scale` must be positive, got {loss_scale}")
-        loss_scale = as_float(loss_scale, "loss_scale").astype(dtype)
+        loss_scale = as_float(loss_scale, "loss_scale", fn=fn).astype(dtype)
         try:
             batch = tuple(np.broadcast_shapes(batch, loss_scale.shape))
         except ValueError:
@@ -1206,8 +1214,8 @@ def fit_rotation(
         _degenerate_tol(dtype),
         batch=batch,
         loss=loss,
-        with_translation=bool(with_translation),
-        with_scale=bool(with_scale),
+        with_translation=check_flag(fn, "with_translation", with_translation),
+        with_scale=check_flag(fn, "with_scale", with_scale),
         solver=solver,
         rtol=None if rtol is None else float(rtol),
         atol=None if atol is None else float(atol),
