@@ -79,4 +79,5 @@ nav:
   - Interop: interop.md
   - Benchmarks: benchmarks.md
   - Scaling across devices: scaling.md
+  - Architecture: architecture.md
   - API reference: api.md

@@ -490,7 +490,7 @@ def bench_fitting(repeats, min_time, quick=False):
         Rotation = None
     if not hasattr(jaxrot, "kabsch"):
         try:
-            from jaxrot import _fitting as fitting
+            from jaxrot._fitting import _fit as fitting
         except ImportError:
             print("  fitting: jaxrot has no kabsch/fit_rotation yet, skipped")
             return out
@@ -572,7 +572,7 @@ def bench_primitives(n, repeats, min_time):
     import jax
     import jax.numpy as jnp
 
-    from jaxrot import _numerics as jaxrot_numerics
+    from jaxrot._numerics import _trig
 
     rng = np.random.default_rng(3)
     x = _to_device((rng.uniform(-3, 3, n).astype(np.float32),))[0]
@@ -588,8 +588,8 @@ def bench_primitives(n, repeats, min_time):
         "cos": (jnp.cos, (x,)),
         "sin + cos": (lambda x: jnp.sin(x) + jnp.cos(x), (x,)),
         "arctan2": (jnp.arctan2, (x, y)),
-        "jaxrot sincos (polynomial)": (lambda x: sum(jaxrot_numerics.sincos(x)), (x,)),
-        "jaxrot atan2 (polynomial)": (jaxrot_numerics.atan2, (x, y)),
+        "jaxrot sincos (polynomial)": (lambda x: sum(_trig.sincos(x)), (x,)),
+        "jaxrot atan2 (polynomial)": (_trig.atan2, (x, y)),
         "sum over a length-3 axis (jnp.sum)": (lambda v: jnp.sum(v * v, -1), (v,)),
         "sum over a length-3 axis (written out)": (
             lambda v: v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2],

@@ -2,7 +2,11 @@
 
 import jax.numpy as jnp
 import numpy as np
-from conftest import (
+from scipy.spatial.transform import Rotation
+
+import jaxrot
+
+from .helpers import (
     AXES,
     N_REF,
     assert_close,
@@ -19,9 +23,6 @@ from conftest import (
     special_axis_angles,
     tol,
 )
-from scipy.spatial.transform import Rotation
-
-import jaxrot
 
 
 def _inputs(seed):

@@ -7,9 +7,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import INVALID_SEQS
 
 import jaxrot
+
+from .helpers import INVALID_SEQS
 
 V3 = np.zeros(3)
 V4 = np.array([1.0, 0.0, 0.0, 0.0])
@@ -325,7 +326,7 @@ def test_wrong_kind_of_input_names_function_and_argument(name, args, i):
 
 
 def test_as_float_keeps_its_old_signature():
-    from jaxrot._numerics import as_float, common_float, float_input
+    from jaxrot._numerics._checks import as_float, common_float, float_input
 
     # Positional name, no function: the message still names the argument.
     with pytest.raises(TypeError, match=r"^argument `q` must be real, got dtype complex64$"):
@@ -350,7 +351,7 @@ NOT_BOOLS = ["no", "False", "", 1, 0, 1.0, None, [True], np.array([True, False])
 
 
 def test_check_flag():
-    from jaxrot._numerics import check_flag
+    from jaxrot._numerics._checks import check_flag
 
     for ok in (True, False, np.bool_(True), np.bool_(False)):
         out = check_flag("f", "degrees", ok)
@@ -367,7 +368,7 @@ def test_check_flag():
 
 
 def test_check_tolerance():
-    from jaxrot._numerics import check_tolerance
+    from jaxrot._numerics._checks import check_tolerance
 
     assert check_tolerance("f", "atol", None) is None
     for ok in (0, 0.0, 1e-300, 1e-3, 5, np.float32(1e-3), np.int64(2), jnp.asarray(1e-3)):
@@ -415,6 +416,46 @@ FLAG_CASES = [
     ("fit_rotation", (P, P), "with_scale"),
 ]
 FLAG_NOT_YET_APPLIED: set[str] = set()
+
+# Every public function with a tolerance option, with valid arguments.
+TOLERANCE_CASES = [
+    ("euler_is_gimbal_locked", (V3,), "atol"),
+    ("is_orthogonal", (M3,), "atol"),
+    ("is_rotation", (M3,), "atol"),
+    ("numerical_rank", (M3,), "rtol"),
+    ("fit_is_degenerate", (P, P), "atol"),
+    ("fit_rotation", (P, P), "rtol"),
+    ("fit_rotation", (P, P), "atol"),
+    ("identify_euler_convention", (M3, V3), "atol"),
+]
+
+
+def test_every_tolerance_option_is_registered():
+    have = {
+        (name, p)
+        for name in jaxrot.__all__
+        if callable(getattr(jaxrot, name)) and not isinstance(getattr(jaxrot, name), type)
+        for p in inspect.signature(getattr(jaxrot, name)).parameters
+        if p in ("atol", "rtol")
+    }
+    assert have == {(n, o) for n, _, o in TOLERANCE_CASES}
+
+
+@pytest.mark.parametrize("name,args,option", TOLERANCE_CASES, ids=lambda c: str(c))
+def test_tolerance_options_take_only_finite_nonnegative_numbers(name, args, option):
+    fn = getattr(jaxrot, name)
+    fn(*args, **{option: np.float32(1e-3)})
+    for bad, err in (
+        (-1e-3, ValueError),
+        (np.nan, ValueError),
+        (np.inf, ValueError),
+        ("1e-3", TypeError),
+        (True, TypeError),
+    ):
+        with pytest.raises(err) as info:
+            fn(*args, **{option: bad})
+        msg = str(info.value)
+        assert msg.startswith(f"{name}: argument `{option}`"), msg
 
 
 @pytest.mark.parametrize(

@@ -9,9 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import BATCH_SHAPES, assert_close, sp_quat_to_matrix
 
 import jaxrot
+
+from .helpers import BATCH_SHAPES, assert_close, sp_quat_to_matrix
 
 # name -> (function, argument kinds, output trailing shapes (one per output))
 SPECS = {

@@ -2,7 +2,7 @@
 
 A few runs go through a real subprocess (`python -m jaxrot`, and the console script when
 installed) to check exit codes, stdin and the absence of tracebacks end to end; the many
-small cases call `jaxrot._cli.main(argv)` in-process, which is the same code path without
+small cases call `jaxrot._tools._cli.main(argv)` in-process, which is the same code path without
 paying for a fresh `import jax` each time.
 """
 
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxrot._cli import main
+from jaxrot._tools._cli import main
 
 
 def run(*args, stdin=None):
@@ -349,7 +349,7 @@ def test_bad_input(capsys, monkeypatch, args, stdin, message):
 
 
 def test_non_finite_input_and_bad_atol_are_bad_input(capsys):
-    from jaxrot._cli import main
+    from jaxrot._tools._cli import main
 
     matrix = "1 0 0 0 nan 0 0 0 1"
     assert main(["identify", "--matrix", matrix, "--angles", "0 0 0"]) == 2

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._detective import identify_euler_convention
+from jaxrot._tools._detective import identify_euler_convention
 
 AXIS_SEQS = ("xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz")
 GENERIC = np.array([[0.3, -0.5, 1.1], [1.2, 0.4, -0.7], [-2.0, 0.9, 0.25]])

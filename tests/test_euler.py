@@ -5,7 +5,11 @@ import warnings
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import (
+from scipy.spatial.transform import Rotation
+
+import jaxrot
+
+from .helpers import (
     AXIS_SEQS,
     EULER_SEQS,
     N_REF,
@@ -25,9 +29,6 @@ from conftest import (
     sp_from_quat,
     tol,
 )
-from scipy.spatial.transform import Rotation
-
-import jaxrot
 
 
 def _elem(axis, a):

@@ -15,7 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._fitting import (
+from jaxrot._fitting._fit import (
     FIT_MESSAGES,
     FitResult,
     fit_is_degenerate,
@@ -159,7 +159,7 @@ def test_noise_free_every_fit(dtype):
 def test_horn_matrix_derivation():
     """q^T N q equals the correlation sum_i w_i dst_i . R(q) src_i for any unit q (the
     derivation of N from T_q and T^_r), so its top eigenvector maximises it."""
-    from jaxrot._fitting import _horn_matrix
+    from jaxrot._fitting._fit import _horn_matrix
 
     rng = np.random.default_rng(3)
     src, dst = rng.normal(size=(2, 7, 3))

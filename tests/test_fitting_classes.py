@@ -17,11 +17,19 @@ import jax.numpy as jnp
 import ml_dtypes
 import numpy as np
 import pytest
-from conftest import assert_rotation_matrices
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._fitting import FIT_MESSAGES, fit_is_degenerate, fit_rotation, horn, kabsch, umeyama
+from jaxrot._fitting._fit import (
+    FIT_MESSAGES,
+    fit_is_degenerate,
+    fit_rotation,
+    horn,
+    kabsch,
+    umeyama,
+)
+
+from .helpers import assert_rotation_matrices
 
 jax.config.update("jax_enable_x64", True)
 

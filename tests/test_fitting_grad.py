@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._fitting import _g_squared, _rho, fit_rotation, horn, kabsch, umeyama
+from jaxrot._fitting._fit import _g_squared, _rho, fit_rotation, horn, kabsch, umeyama
 
 jax.config.update("jax_enable_x64", True)
 

@@ -19,7 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import (
+from jax.test_util import check_grads
+
+import jaxrot
+
+from .helpers import (
     EULER_SEQS,
     FAST_COMPILE,
     assert_close,
@@ -31,9 +35,6 @@ from conftest import (
     random_unit_vectors,
     special_quats,
 )
-from jax.test_util import check_grads
-
-import jaxrot
 
 DTYPES = (np.float32, np.float64)
 DTYPE_IDS = ("float32", "float64")

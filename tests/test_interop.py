@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
+from jaxrot._tools._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
 
 
 def unit_quats(shape, seed=0):

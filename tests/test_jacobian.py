@@ -9,22 +9,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import (
-    EULER_SEQS,
-    INVALID_SEQS,
-    assert_close,
-    fast_jit,
-    gimbal_euler,
-    is_proper,
-    random_euler,
-    random_quats,
-    random_unit_vectors,
-    random_vectors,
-    special_quats,
-)
 
 import jaxrot
-from jaxrot._jacobian import (
+from jaxrot._analysis._jacobian import (
     euler_jacobian,
     euler_rate_matrix,
     gimbal_lock_margin,
@@ -38,6 +25,20 @@ from jaxrot._jacobian import (
     so3_left_jacobian_inv,
     so3_right_jacobian,
     so3_right_jacobian_inv,
+)
+
+from .helpers import (
+    EULER_SEQS,
+    INVALID_SEQS,
+    assert_close,
+    fast_jit,
+    gimbal_euler,
+    is_proper,
+    random_euler,
+    random_quats,
+    random_unit_vectors,
+    random_vectors,
+    special_quats,
 )
 
 PUBLIC = (
@@ -470,7 +471,7 @@ def test_so3_jacobians_finite_gradients_at_0_and_pi(dtype):
 
 def test_so3_jacobians_continuous_across_series_threshold():
     """Values on both sides of the Taylor switch agree with a float64 reference."""
-    from jaxrot._numerics import taylor_threshold
+    from jaxrot._numerics._tolerances import taylor_threshold
 
     for dtype in (np.float32, np.float64):
         t = np.sqrt(taylor_threshold(dtype))

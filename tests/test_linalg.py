@@ -3,7 +3,10 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import (
+
+import jaxrot
+
+from .helpers import (
     N_REF,
     assert_close,
     assert_rotation_matrices,
@@ -13,8 +16,6 @@ from conftest import (
     sample_matrices,
     tol,
 )
-
-import jaxrot
 
 
 def _notes_skew(x):

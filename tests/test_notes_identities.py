@@ -6,7 +6,10 @@ never taken from the library's output.
 
 import jax.numpy as jnp
 import numpy as np
-from conftest import (
+
+import jaxrot
+
+from .helpers import (
     N_REF,
     assert_close,
     assert_rotation_matrices,
@@ -14,8 +17,6 @@ from conftest import (
     random_unit_vectors,
     random_vectors,
 )
-
-import jaxrot
 
 T = lambda M: np.swapaxes(np.asarray(M), -1, -2)  # noqa: E731
 

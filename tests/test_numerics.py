@@ -20,7 +20,7 @@ import mpmath
 import numpy as np
 import pytest
 
-from jaxrot import _numerics as nm
+from jaxrot._numerics import _safe, _trig
 
 ROOT = Path(__file__).resolve().parents[1]
 MP = mpmath.mp.clone()
@@ -69,7 +69,7 @@ def _sincos_sample(dtype):
     """(in_range, beyond): arguments within the Cody-Waite bound, and beyond it."""
     dtype = np.dtype(dtype).type
     rng = np.random.default_rng(7)
-    bound = nm._TRIG[np.dtype(dtype)].bound
+    bound = _trig._TRIG[np.dtype(dtype)].bound
     fi = np.finfo(dtype)
     # Floats next to k pi/2: the zeros of sin (k even) and cos (k odd).
     ks = np.concatenate([np.arange(1, 200), rng.integers(200, int(bound / 1.6), 150)])
@@ -105,7 +105,7 @@ def _sincos_exact(dtype):
 def test_sincos_ulp_error(dtype):
     in_range, _ = _sincos_sample(dtype)
     es, ec = _sincos_exact(dtype)
-    s, c = jax.jit(nm.sincos)(jnp.asarray(in_range))
+    s, c = jax.jit(_trig.sincos)(jnp.asarray(in_range))
     assert s.dtype == c.dtype == dtype
     worst = {
         "sin": _ulp_errors(np.asarray(s), es, dtype).max(),
@@ -119,7 +119,7 @@ def test_sincos_beyond_the_bound_is_jnp(dtype):
     # (with sin x = x kept for tiny x, as on the polynomial path).
     in_range, beyond = _sincos_sample(dtype)
     x = jnp.asarray(np.concatenate([in_range, beyond]))
-    s, c = jax.jit(nm.sincos)(x)
+    s, c = jax.jit(_trig.sincos)(x)
     tiny = np.abs(np.asarray(x)) < 2.0 ** -(np.finfo(dtype).nmant // 2 + 1)
     np.testing.assert_array_equal(np.asarray(s), np.where(tiny, x, jnp.sin(x)))
     np.testing.assert_array_equal(np.asarray(c), np.asarray(jnp.cos(x)))
@@ -131,7 +131,7 @@ def test_sincos_relative_error_near_zeros(dtype):
     eps = float(np.finfo(dtype).eps)
     in_range, _ = _sincos_sample(dtype)
     es, ec = _sincos_exact(dtype)
-    s, c = jax.jit(nm.sincos)(jnp.asarray(in_range))
+    s, c = jax.jit(_trig.sincos)(jnp.asarray(in_range))
     for got, exact in ((s, es), (c, ec)):
         got = np.asarray(got)
         small = [i for i in range(len(got)) if abs(exact[i]) < 1e-3]
@@ -145,7 +145,7 @@ def test_sincos_special_values(dtype):
     x = jnp.asarray([0.0, -0.0, sub * 3, -sub, 1e-30, np.nan, np.inf, -np.inf], dtype)
     # Without the infinities the Cody-Waite path runs, with them jnp.sin/jnp.cos.
     for arr in (x[:6], x):
-        s, c = (np.asarray(v) for v in nm.sincos(arr))
+        s, c = (np.asarray(v) for v in _trig.sincos(arr))
         assert s[0] == 0 and not np.signbit(s[0])
         assert s[1] == 0 and np.signbit(s[1])
         # Subnormal and tiny arguments: sin x = x, kept exactly (also the subnormals).
@@ -153,24 +153,24 @@ def test_sincos_special_values(dtype):
         np.testing.assert_array_equal(c[:5], np.ones(5))
         assert np.isnan(s[5:]).all() and np.isnan(c[5:]).all()
     # NaN alone keeps the fast path, and stays NaN.
-    s, c = nm.sincos(jnp.asarray([np.nan, 1.0], dtype))
+    s, c = _trig.sincos(jnp.asarray([np.nan, 1.0], dtype))
     assert np.isnan(s[0]) and np.isnan(c[0]) and s[1] == pytest.approx(np.sin(1.0), rel=1e-6)
 
 
 @pytest.mark.parametrize("shape", [(), (1,), (3, 1, 2, 1), (0,), (2, 0)])
 def test_sincos_atan2_shapes(dtype, shape):
     x = jnp.asarray(np.random.default_rng(0).uniform(-4, 4, shape), dtype)
-    s, c = nm.sincos(x)
-    a = nm.atan2(x, 0.5 * x + 1)
+    s, c = _trig.sincos(x)
+    a = _trig.atan2(x, 0.5 * x + 1)
     assert s.shape == c.shape == a.shape == shape
     assert s.dtype == c.dtype == a.dtype == dtype
 
 
 def test_integer_arguments_differentiate():
     # An integer argument has a float0 tangent; the functions promote before their JVPs.
-    np.testing.assert_allclose(jax.grad(lambda x: nm.atan2(1, x))(2.0), -0.2, rtol=1e-6)
-    np.testing.assert_allclose(jax.grad(lambda y: nm.atan2(y, 2))(1.0), 0.4, rtol=1e-6)
-    np.testing.assert_allclose(nm.sincos(3)[0], np.sin(3.0), rtol=1e-6)
+    np.testing.assert_allclose(jax.grad(lambda x: _trig.atan2(1, x))(2.0), -0.2, rtol=1e-6)
+    np.testing.assert_allclose(jax.grad(lambda y: _trig.atan2(y, 2))(1.0), 0.4, rtol=1e-6)
+    np.testing.assert_allclose(_trig.sincos(3)[0], np.sin(3.0), rtol=1e-6)
 
 
 def test_sincos_vmap_and_derivatives(dtype):
@@ -180,17 +180,17 @@ def test_sincos_vmap_and_derivatives(dtype):
     @jax.jit
     def transforms(x, big):
         return {
-            "vmap": jax.vmap(nm.sincos)(x),
-            "vmap big": jax.vmap(nm.sincos)(big),
-            "vmap vmap": jax.vmap(jax.vmap(nm.sincos))(big.reshape(31, 1)),
-            "grad sin": jax.vmap(jax.grad(nm.sin))(x),
-            "grad cos": jax.vmap(jax.grad(nm.cos))(x),
-            "hessian sin": jax.vmap(jax.hessian(nm.sin))(x),
-            "grad grad cos": jax.vmap(jax.grad(jax.grad(nm.cos)))(x),
-            "jacfwd sin": jax.jacfwd(nm.sin)(x),
-            "jacrev cos": jax.jacrev(nm.cos)(x),
-            "plain": nm.sincos(x),
-            "plain big": nm.sincos(big),
+            "vmap": jax.vmap(_trig.sincos)(x),
+            "vmap big": jax.vmap(_trig.sincos)(big),
+            "vmap vmap": jax.vmap(jax.vmap(_trig.sincos))(big.reshape(31, 1)),
+            "grad sin": jax.vmap(jax.grad(_trig.sin))(x),
+            "grad cos": jax.vmap(jax.grad(_trig.cos))(x),
+            "hessian sin": jax.vmap(jax.hessian(_trig.sin))(x),
+            "grad grad cos": jax.vmap(jax.grad(jax.grad(_trig.cos)))(x),
+            "jacfwd sin": jax.jacfwd(_trig.sin)(x),
+            "jacrev cos": jax.jacrev(_trig.cos)(x),
+            "plain": _trig.sincos(x),
+            "plain big": _trig.sincos(big),
         }
 
     out = transforms(x, big)
@@ -212,27 +212,27 @@ def test_sincos_vmap_and_derivatives(dtype):
 def test_other_dtypes_use_jnp():
     for dt in (jnp.float16, jnp.bfloat16):
         x = jnp.asarray([0.1, 1.0, 3.0], dt)
-        s, c = nm.sincos(x)
+        s, c = _trig.sincos(x)
         assert s.dtype == c.dtype == dt
         np.testing.assert_array_equal(np.asarray(s), np.asarray(jnp.sin(x)))
         np.testing.assert_array_equal(np.asarray(c), np.asarray(jnp.cos(x)))
-        np.testing.assert_array_equal(np.asarray(nm.atan2(x, x)), np.asarray(jnp.arctan2(x, x)))
+        np.testing.assert_array_equal(np.asarray(_trig.atan2(x, x)), np.asarray(jnp.arctan2(x, x)))
 
 
 def test_other_platforms_use_native_functions():
     # Lowered for a GPU (no GPU needed): the native ops, none of the CPU polynomial.
     x = jnp.zeros(8, jnp.float32)
     for plat in ("cuda", "rocm", "tpu"):
-        text = jax.jit(nm.sincos).trace(x).lower(lowering_platforms=(plat,)).as_text()
+        text = jax.jit(_trig.sincos).trace(x).lower(lowering_platforms=(plat,)).as_text()
         assert "stablehlo.sine" in text and "stablehlo.cosine" in text
-        text2 = jax.jit(nm.atan2).trace(x, x).lower(lowering_platforms=(plat,)).as_text()
+        text2 = jax.jit(_trig.atan2).trace(x, x).lower(lowering_platforms=(plat,)).as_text()
         assert "stablehlo.atan2" in text2
         for t in (text, text2):
             assert "bitcast_convert" not in t and "stablehlo.multiply" not in t
     # On CPU the polynomial (and, behind the cond, the jnp.sin fallback beyond the bound).
-    cpu = jax.jit(nm.sincos).trace(x).lower(lowering_platforms=("cpu",)).as_text()
+    cpu = jax.jit(_trig.sincos).trace(x).lower(lowering_platforms=("cpu",)).as_text()
     assert "stablehlo.multiply" in cpu and "stablehlo.round_nearest_even" in cpu
-    cpu2 = jax.jit(nm.atan2).trace(x, x).lower(lowering_platforms=("cpu",)).as_text()
+    cpu2 = jax.jit(_trig.atan2).trace(x, x).lower(lowering_platforms=("cpu",)).as_text()
     assert "stablehlo.atan2" not in cpu2 and "bitcast_convert" in cpu2
 
 
@@ -298,7 +298,7 @@ def _atan2_sample(dtype):
 
 def test_atan2_ulp_error(dtype):
     y, x, exact = _atan2_sample(dtype)
-    got = np.asarray(jax.jit(nm.atan2)(jnp.asarray(y), jnp.asarray(x)))
+    got = np.asarray(jax.jit(_trig.atan2)(jnp.asarray(y), jnp.asarray(x)))
     assert got.dtype == dtype
     tiny = float(np.finfo(dtype).tiny)
     normal = np.array([abs(v) >= tiny for v in exact])
@@ -316,7 +316,7 @@ def test_atan2_subnormal_arguments(dtype):
     sub = float(np.finfo(dtype).smallest_subnormal)
     y = jnp.asarray([sub * 9, sub * 9, -sub * 9, sub, sub * 5], dtype)
     x = jnp.asarray([0.0, -0.0, sub * 9, -sub, sub * 5], dtype)
-    got = np.asarray(nm.atan2(y, x))
+    got = np.asarray(_trig.atan2(y, x))
     want = np.array([np.pi / 2, np.pi / 2, -np.pi / 4, 3 * np.pi / 4, np.pi / 4], dtype)
     np.testing.assert_array_equal(got, want)
 
@@ -324,7 +324,7 @@ def test_atan2_subnormal_arguments(dtype):
 def test_atan2_special_values(dtype):
     v = np.array([0.0, -0.0, 1.0, -1.0, 1e-30, -3e20, np.inf, -np.inf, np.nan], dtype)
     Y, X = (g.ravel() for g in np.meshgrid(v, v))
-    got = np.asarray(nm.atan2(jnp.asarray(Y), jnp.asarray(X)))
+    got = np.asarray(_trig.atan2(jnp.asarray(Y), jnp.asarray(X)))
     ref = np.arctan2(Y, X)
     both_nan = np.isnan(got) & np.isnan(ref)
     close = np.abs(got.astype(np.float64) - ref) <= np.finfo(dtype).eps * np.abs(ref)
@@ -334,18 +334,18 @@ def test_atan2_special_values(dtype):
 def test_atan2_broadcasts_and_differentiates(dtype):
     y = jnp.asarray(np.linspace(-2, 2, 5), dtype)[:, None]
     x = jnp.asarray([-1.5, 0.5, 3.0], dtype)
-    a = nm.atan2(y, x)
+    a = _trig.atan2(y, x)
     assert a.shape == (5, 3)
     # The derivative is the formula (x dy - y dx) / (x^2 + y^2), as jnp.arctan2's.
-    gy, gx = jax.grad(lambda y, x: nm.atan2(y, x).sum(), argnums=(0, 1))(y, x)
+    gy, gx = jax.grad(lambda y, x: _trig.atan2(y, x).sum(), argnums=(0, 1))(y, x)
     r2 = x * x + y * y
     eps = np.finfo(dtype).eps
     np.testing.assert_allclose(gy, (x / r2).sum(axis=1, keepdims=True), rtol=4 * eps)
     np.testing.assert_allclose(gx, (-y / r2).sum(axis=0), rtol=4 * eps)
     np.testing.assert_array_equal(
-        jax.vmap(nm.atan2)(y[:, 0], y[:, 0] + 3), nm.atan2(y, y + 3)[:, 0]
+        jax.vmap(_trig.atan2)(y[:, 0], y[:, 0] + 3), _trig.atan2(y, y + 3)[:, 0]
     )
-    jac = jax.jacfwd(nm.atan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
+    jac = jax.jacfwd(_trig.atan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
     rjac = jax.jacrev(jnp.arctan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
     rtol = 1e-6 if dtype == np.float32 else 1e-14
     np.testing.assert_allclose(jac[0], rjac[0], rtol=rtol)
@@ -360,19 +360,19 @@ def test_coefficients_come_from_the_fitting_script():
         for name, (coef, err) in fits.items():
             # The approximation error leaves most of an ulp to the evaluation's rounding.
             assert err < 0.05, (dtype, name, err)
-            assert nm._POLY[np.dtype(dtype)][name] == coef, (dtype, name)
+            assert _trig._POLY[np.dtype(dtype)][name] == coef, (dtype, name)
 
 
 def test_reduction_constants():
-    for dtype, t in nm._TRIG.items():
+    for dtype, t in _trig._TRIG.items():
         bits = {np.dtype(np.float32): 8, np.dtype(np.float64): 27}[dtype]
         for i, p in enumerate(t.pieces[:-1]):
             # At most `bits` bits on a fixed grid: k * p is exact for |k| < 2^(p - bits).
-            scaled = nm.Fraction(p) * 2 ** ((i + 1) * bits - 1)
+            scaled = _trig.Fraction(p) * 2 ** ((i + 1) * bits - 1)
             assert scaled.denominator == 1 and scaled < 2**bits, (dtype, i, p)
-        total = sum(nm.Fraction(p) for p in t.pieces)
-        assert abs(float(total - nm._HALF_PI)) < 2.0 ** -(2 * np.finfo(dtype).nmant + 20)
-    assert abs(float(nm._HALF_PI) - np.pi / 2) < 1e-16
+        total = sum(_trig.Fraction(p) for p in t.pieces)
+        assert abs(float(total - _trig._HALF_PI)) < 2.0 ** -(2 * np.finfo(dtype).nmant + 20)
+    assert abs(float(_trig._HALF_PI) - np.pi / 2) < 1e-16
 
 
 # --------------------------------------------------------------------------------------
@@ -391,32 +391,32 @@ SERIES = {
     # name: (mpmath function of u, jaxrot function of u, switch, bounds in eps)
     "cos_half": (
         lambda u: M.cos(M.sqrt(u) / 2),
-        lambda u: nm.half_angle_terms(u)[0],
+        lambda u: _safe.half_angle_terms(u)[0],
         4.0,
         (4, 4, 64),
     ),
     "sinc_half": (
         lambda u: M.sin(M.sqrt(u) / 2) / M.sqrt(u),
-        lambda u: nm.half_angle_terms(u)[1],
+        lambda u: _safe.half_angle_terms(u)[1],
         4.0,
         (2, 4, 64),
     ),
     "one_minus_cos": (
         lambda u: (1 - M.cos(M.sqrt(u))) / u,
-        nm.one_minus_cos_over_sq,
+        _safe.one_minus_cos_over_sq,
         4.0,
         (2, 8, 64),
     ),
     "theta_minus_sin": (
         lambda u: (M.sqrt(u) - M.sin(M.sqrt(u))) / u**1.5,
-        nm.theta_minus_sin_over_cube,
+        _safe.theta_minus_sin_over_cube,
         9.0,
         (2, 8, 64),
     ),
-    "half_cot": (_half_cot, nm.half_cot_term, 6.25, (2, 32, 128)),
+    "half_cot": (_half_cot, _safe.half_cot_term, 6.25, (2, 32, 128)),
     "atan_ratio": (
         lambda u: 2 * M.atan(M.sqrt(u)) / M.sqrt(u),
-        lambda u: nm.atan_ratio(u, jnp.ones_like(u)),
+        lambda u: _safe.atan_ratio(u, jnp.ones_like(u)),
         0.2,
         (2, 32, 256),
     ),
@@ -499,9 +499,9 @@ def test_atan_ratio_derivatives_in_both_arguments(dtype):
     pts = [(x2 * w * w, w) for w in (0.6, 1.0, 1.7) for x2 in (0.15, 0.199, 0.2, 0.201, 0.25)]
     s2 = jnp.asarray([p[0] for p in pts], dtype)
     w = jnp.asarray([p[1] for p in pts], dtype)
-    val = jax.jit(jax.vmap(nm.atan_ratio))(s2, w)
-    grad = jax.jit(jax.vmap(jax.grad(nm.atan_ratio, argnums=(0, 1))))(s2, w)
-    hess = jax.jit(jax.vmap(jax.hessian(nm.atan_ratio, argnums=(0, 1))))(s2, w)
+    val = jax.jit(jax.vmap(_safe.atan_ratio))(s2, w)
+    grad = jax.jit(jax.vmap(jax.grad(_safe.atan_ratio, argnums=(0, 1))))(s2, w)
+    hess = jax.jit(jax.vmap(jax.hessian(_safe.atan_ratio, argnums=(0, 1))))(s2, w)
 
     def f(a, b):
         return 2 * M.atan2(M.sqrt(a), b) / M.sqrt(a)
@@ -540,6 +540,6 @@ def test_atan_ratio_finite_gradients_near_w_zero(dtype):
     # derivative in w (-2 s2 / w^3) must not overflow into the gradient.
     s2 = jnp.asarray([1.0, 1.0, 1.0, 0.5, 1.0], dtype)
     w = jnp.asarray([6.123234e-17, 1e-30, 0.0, 1e-10, 1e-3], dtype)
-    g = jax.jit(jax.vmap(jax.grad(nm.atan_ratio, argnums=(0, 1))))(s2, w)
+    g = jax.jit(jax.vmap(jax.grad(_safe.atan_ratio, argnums=(0, 1))))(s2, w)
     assert np.isfinite(np.asarray(g[0])).all() and np.isfinite(np.asarray(g[1])).all()
-    np.testing.assert_allclose(nm.atan_ratio(s2[2], w[2]), np.pi, rtol=2 * np.finfo(dtype).eps)
+    np.testing.assert_allclose(_safe.atan_ratio(s2[2], w[2]), np.pi, rtol=2 * np.finfo(dtype).eps)

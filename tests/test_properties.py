@@ -8,12 +8,13 @@ never recompile.
 import jax
 import jax.numpy as jnp
 import numpy as np
-from conftest import euler_ranges_ok, is_proper, lock_distance, wrap
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import jaxrot
+
+from .helpers import euler_ranges_ok, is_proper, lock_distance, wrap
 
 SETTINGS = settings(
     max_examples=50,

@@ -4,7 +4,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import (
+from scipy.spatial.transform import Rotation, Slerp
+
+import jaxrot
+
+from .helpers import (
     N_REF,
     assert_close,
     assert_quat_canonical,
@@ -19,9 +23,6 @@ from conftest import (
     sp_from_quat,
     tol,
 )
-from scipy.spatial.transform import Rotation, Slerp
-
-import jaxrot
 
 
 def _notes_product(q, r):

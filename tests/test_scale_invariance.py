@@ -20,10 +20,11 @@ import jax.numpy as jnp
 import mpmath
 import numpy as np
 import pytest
-from conftest import fast_jit
 
 import jaxrot
-from jaxrot._numerics import half_angle_terms, half_angle_terms_wide
+from jaxrot._numerics._safe import half_angle_terms, half_angle_terms_wide
+
+from .helpers import fast_jit
 
 DTYPES = (np.float16, jnp.bfloat16, np.float32, np.float64)
 DTYPE_IDS = ("float16", "bfloat16", "float32", "float64")

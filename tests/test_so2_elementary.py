@@ -3,7 +3,11 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import (
+from scipy.spatial.transform import Rotation
+
+import jaxrot
+
+from .helpers import (
     N_REF,
     assert_angles_close,
     assert_close,
@@ -11,9 +15,6 @@ from conftest import (
     rounded,
     tol,
 )
-from scipy.spatial.transform import Rotation
-
-import jaxrot
 
 
 def _angles(seed=30):

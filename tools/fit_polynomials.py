@@ -1,7 +1,7 @@
 """Fit the polynomial coefficients of jaxrot's vectorised sin/cos and atan.
 
 XLA:CPU calls a scalar libm routine for `sin`, `cos` and `atan2` (4-13 ns an element,
-against 0.4 ns for a multiply), so `jaxrot._numerics` evaluates them as polynomials that
+against 0.4 ns for a multiply), so `jaxrot._numerics._trig` evaluates them as polynomials that
 XLA vectorises. This script computes those polynomials, in 50-digit decimal arithmetic:
 
     sin(r)  = r + r^3 S(r^2)            |r| <= R = (pi/4)(1 + 2^-8)

@@ -13,16 +13,16 @@ PLACEHOLDER = "<!-- jaxrot-api -->"
 
 # Section titles, in reading order; a module not listed here gets a section at the end.
 SECTIONS = {
-    "jaxrot._linalg": "Linear algebra",
-    "jaxrot._so2": "SO(2)",
-    "jaxrot._elementary": "Elementary rotations",
-    "jaxrot._euler": "Euler angles",
-    "jaxrot._axis_angle": "Axis-angle and rotation vectors",
-    "jaxrot._quaternion": "Quaternions",
-    "jaxrot._jacobian": "Jacobians, gimbal lock and SO(3) tangent maps",
-    "jaxrot._fitting": "Fitting rotations to points",
-    "jaxrot._detective": "Convention detective",
-    "jaxrot._interop": "Interop (SciPy, jaxlie)",
+    "jaxrot._representations._linalg": "Linear algebra",
+    "jaxrot._representations._so2": "SO(2)",
+    "jaxrot._representations._elementary": "Elementary rotations",
+    "jaxrot._representations._euler": "Euler angles",
+    "jaxrot._representations._axis_angle": "Axis-angle and rotation vectors",
+    "jaxrot._representations._quaternion": "Quaternions",
+    "jaxrot._analysis._jacobian": "Jacobians, gimbal lock and SO(3) tangent maps",
+    "jaxrot._fitting._fit": "Fitting rotations to points",
+    "jaxrot._tools._detective": "Convention detective",
+    "jaxrot._tools._interop": "Interop (SciPy, jaxlie)",
 }
 
 

@@ -1,29 +1,6 @@
 """jaxrot: differentiable 3D rotations for JAX."""
 
-from ._axis_angle import (
-    axis_angle_to_matrix,
-    axis_angle_to_quat,
-    matrix_to_axis_angle,
-    matrix_to_rotvec,
-    quat_to_axis_angle,
-    quat_to_rotvec,
-    rotvec_to_matrix,
-    rotvec_to_quat,
-)
-from ._detective import ConventionMatch, EulerIdentification, identify_euler_convention
-from ._elementary import rx, ry, rz
-from ._euler import (
-    euler_is_gimbal_locked,
-    euler_to_matrix,
-    euler_to_quat,
-    euler_variants,
-    matrix_to_euler,
-    quat_to_euler,
-    small_angle_matrix,
-)
-from ._fitting import FitResult, fit_is_degenerate, fit_rotation, horn, kabsch, umeyama
-from ._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
-from ._jacobian import (
+from ._analysis._jacobian import (
     euler_jacobian,
     euler_rate_matrix,
     gimbal_lock_margin,
@@ -38,8 +15,36 @@ from ._jacobian import (
     so3_right_jacobian,
     so3_right_jacobian_inv,
 )
-from ._linalg import dyadic, is_orthogonal, is_rotation, project_to_rotation, skew, vee
-from ._quaternion import (
+from ._fitting._fit import FitResult, fit_is_degenerate, fit_rotation, horn, kabsch, umeyama
+from ._representations._axis_angle import (
+    axis_angle_to_matrix,
+    axis_angle_to_quat,
+    matrix_to_axis_angle,
+    matrix_to_rotvec,
+    quat_to_axis_angle,
+    quat_to_rotvec,
+    rotvec_to_matrix,
+    rotvec_to_quat,
+)
+from ._representations._elementary import rx, ry, rz
+from ._representations._euler import (
+    euler_is_gimbal_locked,
+    euler_to_matrix,
+    euler_to_quat,
+    euler_variants,
+    matrix_to_euler,
+    quat_to_euler,
+    small_angle_matrix,
+)
+from ._representations._linalg import (
+    dyadic,
+    is_orthogonal,
+    is_rotation,
+    project_to_rotation,
+    skew,
+    vee,
+)
+from ._representations._quaternion import (
     matrix_distance,
     matrix_to_quat,
     quat_canonicalize,
@@ -60,7 +65,15 @@ from ._quaternion import (
     quat_to_matrix,
     quat_to_xyzw,
 )
-from ._so2 import so2_angle, so2_from_complex, so2_matrix, so2_reflection, so2_to_complex
+from ._representations._so2 import (
+    so2_angle,
+    so2_from_complex,
+    so2_matrix,
+    so2_reflection,
+    so2_to_complex,
+)
+from ._tools._detective import ConventionMatch, EulerIdentification, identify_euler_convention
+from ._tools._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
 
 __version__ = "0.1.0"
 

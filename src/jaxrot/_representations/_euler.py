@@ -5,20 +5,11 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from .._numerics._checks import check_flag, check_tolerance, float_input
+from .._numerics._safe import masked_atan2, safe_atan2, safe_sqrt, wrap_angle
+from .._numerics._tolerances import default_atol, eps
+from .._numerics._trig import cos, sin, sincos
 from ._elementary import axis_rotation_entries
-from ._numerics import (
-    check_flag,
-    cos,
-    default_atol,
-    eps,
-    float_input,
-    masked_atan2,
-    safe_atan2,
-    safe_sqrt,
-    sin,
-    sincos,
-    wrap_angle,
-)
 from ._quaternion import _canonical, _hamilton, _normalize, matrix_to_quat
 
 _AXIS_SEQUENCES = (
@@ -377,6 +368,7 @@ def euler_is_gimbal_locked(
     """
     axes, _ = parse_seq("euler_is_gimbal_locked", seq)
     angles = _angles("euler_is_gimbal_locked", angles, degrees)
+    atol = check_tolerance("euler_is_gimbal_locked", "atol", atol)
     atol = default_atol(angles.dtype) if atol is None else atol
     mid = angles[..., 1]
     dist = jnp.abs(sin(mid)) if axes[0] == axes[2] else jnp.abs(cos(mid))

@@ -6,7 +6,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from ._numerics import atan2, float_input, sincos
+from .._numerics._checks import float_input
+from .._numerics._trig import atan2, sincos
 
 
 def _mat2(a, b, c, d):

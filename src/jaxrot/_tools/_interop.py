@@ -12,8 +12,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import float_input
-from ._quaternion import quat_canonicalize, quat_from_xyzw, quat_normalize, quat_to_xyzw
+from .._numerics._checks import float_input
+from .._representations._quaternion import (
+    quat_canonicalize,
+    quat_from_xyzw,
+    quat_normalize,
+    quat_to_xyzw,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     import jaxlie

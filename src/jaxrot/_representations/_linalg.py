@@ -6,14 +6,15 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ._numerics import (
+from .._numerics._checks import (
     _fmt_shape,
     check_broadcast,
     check_shape,
-    default_atol,
+    check_tolerance,
     float_input,
-    safe_reciprocal,
 )
+from .._numerics._safe import safe_reciprocal
+from .._numerics._tolerances import default_atol
 
 
 def skew(x: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
@@ -116,6 +117,7 @@ def is_orthogonal(
     """
     M = float_input("is_orthogonal", "M", M)
     _check_square("is_orthogonal", "M", M)
+    atol = check_tolerance("is_orthogonal", "atol", atol)
     atol = default_atol(M.dtype) if atol is None else atol
     err = jnp.swapaxes(M, -1, -2) @ M - jnp.eye(M.shape[-1], dtype=M.dtype)
     return jnp.all(jnp.abs(err) <= atol, axis=(-2, -1))
@@ -137,6 +139,7 @@ def is_rotation(
     """
     M = float_input("is_rotation", "M", M)
     _check_square("is_rotation", "M", M)
+    atol = check_tolerance("is_rotation", "atol", atol)
     atol = default_atol(M.dtype) if atol is None else atol
     det = jnp.linalg.det(M)
     return is_orthogonal(M, atol=atol) & (jnp.abs(det - 1.0) <= atol * M.shape[-1])

@@ -34,20 +34,11 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ._linalg import polar_rotation, skew, top_eigenvector
-from ._numerics import (
-    _fmt_shape,
-    as_float,
-    check_flag,
-    common_float,
-    compute_dtype,
-    default_atol,
-    guarded,
-    log1p_over_x,
-    safe_reciprocal,
-    safe_sqrt,
-)
-from ._quaternion import (
+from .._numerics._checks import _fmt_shape, as_float, check_flag, check_tolerance, common_float
+from .._numerics._safe import guarded, log1p_over_x, safe_reciprocal, safe_sqrt
+from .._numerics._tolerances import compute_dtype, default_atol
+from .._representations._linalg import polar_rotation, skew, top_eigenvector
+from .._representations._quaternion import (
     matrix_to_quat,
     quat_canonicalize,
     quat_left_matrix,
@@ -322,7 +313,7 @@ def fit_is_degenerate(
     determined); inf/NaN anywhere in a problem gives `False` (use `jnp.isfinite` for that).
     """
     src, dst, w, batch = _check_points("fit_is_degenerate", src, dst, weights)
-    tol = _degenerate_tol(src.dtype, atol)
+    tol = _degenerate_tol(src.dtype, check_tolerance("fit_is_degenerate", "atol", atol))
     return _degenerate_jit(
         *_in_compute_dtype(src, dst, w),
         tol,
@@ -1217,8 +1208,8 @@ def fit_rotation(
         with_translation=check_flag(fn, "with_translation", with_translation),
         with_scale=check_flag(fn, "with_scale", with_scale),
         solver=solver,
-        rtol=None if rtol is None else float(rtol),
-        atol=None if atol is None else float(atol),
+        rtol=check_tolerance(fn, "rtol", rtol),
+        atol=check_tolerance(fn, "atol", atol),
         max_steps=int(max_steps),
     )
     if res.quat.dtype == dtype:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import check_flag, float_input, sincos
+from .._numerics._checks import check_flag, float_input
+from .._numerics._trig import sincos
 
 
 def axis_rotation(axis: int, c, s):

@@ -133,7 +133,7 @@ def _parse_rep(text: str) -> tuple[str, str | None]:
         valid = ", ".join([*(k for k in _COUNTS if k != "euler"), "euler:SEQ"])
         raise _InputError(f"unknown representation {text!r}; valid: {valid}")
     if name == "euler":
-        from ._euler import _AXIS_SEQUENCES
+        from .._representations._euler import _AXIS_SEQUENCES
 
         if not seq:
             raise _InputError(f"{text!r}: give the axis sequence, e.g. euler:xyz or euler:ZYX")
@@ -702,7 +702,7 @@ def _build_parser() -> argparse.ArgumentParser:
         epilog=_EPILOG_MAIN,
         formatter_class=fmt,
     )
-    from . import __version__
+    from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"jaxrot {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

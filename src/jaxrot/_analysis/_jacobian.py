@@ -27,16 +27,12 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from ._axis_angle import rotvec_to_matrix
-from ._euler import euler_to_matrix, parse_seq
-from ._linalg import skew, vee
-from ._numerics import (
-    float_input,
-    half_cot_term,
-    one_minus_cos_over_sq,
-    theta_minus_sin_over_cube,
-)
-from ._quaternion import quat_to_matrix
+from .._numerics._checks import check_tolerance, float_input
+from .._numerics._safe import half_cot_term, one_minus_cos_over_sq, theta_minus_sin_over_cube
+from .._representations._axis_angle import rotvec_to_matrix
+from .._representations._euler import euler_to_matrix, parse_seq
+from .._representations._linalg import skew, vee
+from .._representations._quaternion import quat_to_matrix
 
 # --------------------------------------------------------------------------------------
 # Shared machinery
@@ -342,6 +338,7 @@ def numerical_rank(
     Integer array of shape `(...)`.
     """
     J = _check_matrix("numerical_rank", J)
+    rtol = check_tolerance("numerical_rank", "rtol", rtol)
     m, n = J.shape[-2:]
     if rtol is None:
         rtol = max(m, n) * float(jnp.finfo(J.dtype).eps)

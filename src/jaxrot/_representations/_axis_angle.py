@@ -7,21 +7,17 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import (
-    check_broadcast,
-    check_flag,
-    common_float,
-    compute_dtype,
-    eps,
-    float_input,
+from .._numerics._checks import check_broadcast, check_flag, common_float, float_input
+from .._numerics._safe import (
     guarded,
     half_angle_terms_wide,
     nan_without_direction,
     safe_atan2,
     safe_sqrt,
     scale_for_squares,
-    sincos,
 )
+from .._numerics._tolerances import compute_dtype, eps
+from .._numerics._trig import sincos
 from ._quaternion import (
     _canonical,
     _exp_unit,

@@ -16,8 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from ._euler import _AXIS_SEQUENCES, euler_to_matrix
-from ._numerics import check_broadcast, check_flag, check_tolerance, float_input
+from .._numerics._checks import check_broadcast, check_flag, check_tolerance, float_input
+from .._representations._euler import _AXIS_SEQUENCES, euler_to_matrix
 
 _FN = "identify_euler_convention"
 

@@ -6,15 +6,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
-from ._linalg import top_eigenvector, vee
-from ._numerics import (
+from .._numerics._checks import check_broadcast, check_shape, common_float, float_input
+from .._numerics._safe import (
     atan_ratio,
-    check_broadcast,
-    check_shape,
-    common_float,
-    compute_dtype,
-    eps,
-    float_input,
     half_angle_terms,
     half_angle_terms_wide,
     nan_without_direction,
@@ -23,6 +17,8 @@ from ._numerics import (
     safe_sqrt,
     scale_for_squares,
 )
+from .._numerics._tolerances import compute_dtype, eps
+from ._linalg import top_eigenvector, vee
 
 
 def _quat(fn: str, name: str, q):

@@ -1,0 +1,1 @@
+"""Fitting rotations (and translations, scales) to point correspondences."""

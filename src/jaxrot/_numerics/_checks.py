@@ -1,0 +1,146 @@
+"""Input checks: conversion to float arrays, shapes, broadcasting, flags and
+tolerances, with errors that name the function and the argument.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# --------------------------------------------------------------------------------------
+# Input handling
+# --------------------------------------------------------------------------------------
+
+
+def _where(fn: str | None) -> str:
+    return f"{fn}: " if fn else ""
+
+
+def as_float(x, name: str = "x", *, fn: str | None = None):
+    """Convert to a JAX float array: floats keep their dtype, ints and bools promote
+    to the default float dtype (float32, or float64 under `jax_enable_x64`).
+
+    Complex, string and object inputs raise a `TypeError` naming the argument and, when
+    `fn` is given, the function."""
+    try:
+        if x is None:
+            raise TypeError("None")
+        x = jnp.asarray(x)
+    except (TypeError, ValueError) as err:
+        # Strings, objects, None (TypeError), ragged nested lists (ValueError): say whose
+        # argument it was and what it got.
+        got = "None" if x is None else type(x).__name__
+        if hasattr(x, "dtype"):
+            got += f" of dtype {x.dtype}"
+        elif isinstance(err, ValueError):
+            got += f" ({str(err).splitlines()[0][:80]})"
+        raise type(err)(f"{_where(fn)}argument `{name}` must be a real array, got {got}") from None
+    if jnp.issubdtype(x.dtype, jnp.complexfloating):
+        raise TypeError(f"{_where(fn)}argument `{name}` must be real, got dtype {x.dtype}")
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(jnp.result_type(float))
+    return x
+
+
+def common_float(*xs, names: tuple[str, ...] | None = None, fn: str | None = None):
+    """Promote several arrays to one float dtype (as_float, then jnp.result_type)."""
+    names = names or tuple(f"x{i}" for i in range(len(xs)))
+    xs = [as_float(x, n, fn=fn) for x, n in zip(xs, names, strict=True)]
+    dtype = jnp.result_type(*xs)
+    return [x.astype(dtype) for x in xs]
+
+
+def _fmt_shape(shape: tuple) -> str:
+    return "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def check_shape(fn: str, name: str, x, trailing: tuple[int, ...]):
+    """Raise a trace-time `ValueError` unless `x.shape` ends with `trailing`.
+
+    The message names the function, the argument, the expected shape and the shape
+    it got, e.g. ``quat_to_matrix: argument `q` must have shape (..., 4), got (3,)``.
+    """
+    shape = tuple(np.shape(x))
+    n = len(trailing)
+    if len(shape) < n or shape[len(shape) - n :] != tuple(trailing):
+        expected = "(..., " + ", ".join(str(t) for t in trailing) + ")"
+        raise ValueError(
+            f"{fn}: argument `{name}` must have shape {expected}, got {_fmt_shape(shape)}"
+        )
+
+
+def float_input(fn: str, name: str, x, trailing: tuple[int, ...] = ()):
+    """`as_float` followed by `check_shape`: the usual first line of a public function."""
+    x = as_float(x, name, fn=fn)
+    if trailing:
+        check_shape(fn, name, x, trailing)
+    return x
+
+
+def check_broadcast(fn: str, names: tuple[str, ...], *batch_shapes):
+    """Raise a `ValueError` naming the arguments when batch shapes do not broadcast."""
+    try:
+        return np.broadcast_shapes(*batch_shapes)
+    except ValueError:
+        got = ", ".join(
+            f"`{n}` batch {_fmt_shape(tuple(s))}" for n, s in zip(names, batch_shapes, strict=True)
+        )
+        raise ValueError(f"{fn}: batch shapes do not broadcast: {got}") from None
+
+
+def _short_repr(value, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_flag(fn: str, name: str, value) -> bool:
+    """A boolean option (`degrees`, `center`, `with_scale`, ...) as a Python `bool`.
+
+    Only `True`/`False` and NumPy booleans are accepted: a string such as `"no"` is
+    truthy and `1`/`0` are easily a misplaced positional argument, so anything else raises
+    a `TypeError` naming the function and the option. Options steer the trace, so a
+    traced value is rejected too.
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise TypeError(
+        f"{fn}: option `{name}` must be True or False, got {_short_repr(value)} "
+        f"(type {type(value).__name__})"
+    )
+
+
+def check_tolerance(fn: str, name: str, value, *, optional: bool = True):
+    """A scalar tolerance (`atol`, `rtol`, ...): a finite number >= 0, as a Python `float`.
+
+    `None` passes through when `optional` (the caller picks its default). A traced value
+    passes through unchanged (it cannot be inspected at trace time). A bool, a string or
+    a non-scalar array raises a `TypeError`; a negative, NaN or infinite value raises a
+    `ValueError`, both naming the function and the argument.
+    """
+    if value is None and optional:
+        return None
+    if isinstance(value, jax.core.Tracer):
+        return value
+    ok_type = not isinstance(value, (bool, np.bool_)) and (
+        isinstance(value, (numbers.Real, np.integer, np.floating))
+        or (
+            hasattr(value, "dtype")
+            and np.ndim(value) == 0
+            and (
+                jnp.issubdtype(value.dtype, jnp.floating)
+                or jnp.issubdtype(value.dtype, jnp.integer)
+            )
+        )
+    )
+    if not ok_type:
+        raise TypeError(
+            f"{fn}: argument `{name}` must be a real number, got {_short_repr(value)} "
+            f"(type {type(value).__name__})"
+        )
+    out = float(value)
+    if not (np.isfinite(out) and out >= 0):
+        raise ValueError(f"{fn}: argument `{name}` must be a finite number >= 0, got {out!r}")
+    return out

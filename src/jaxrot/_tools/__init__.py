@@ -1,0 +1,1 @@
+"""The users' tools: the convention detective, the command line and interop."""
