@@ -1,13 +1,21 @@
-"""pytest configuration: float64 on for the suite, and the shared fixtures."""
+"""pytest configuration: float64 on for the suite, and the shared fixtures.
 
-import jax
+JAX is not imported here: the xdist controller process only collects and schedules, and
+importing JAX there would cost every run about 200 MB. Workers get float64 from the
+environment variable, read when the first test module imports JAX.
+"""
 
-jax.config.update("jax_enable_x64", True)
+import ctypes
+import ctypes.util
+import os
+import sys
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from .helpers import BATCH_SHAPES, DTYPES  # noqa: E402
+from ._params import BATCH_SHAPES, DTYPES
+
+os.environ["JAX_ENABLE_X64"] = "1"
 
 
 @pytest.fixture(params=DTYPES, ids=lambda d: np.dtype(d).name)
@@ -18,3 +26,28 @@ def dtype(request):
 @pytest.fixture(params=BATCH_SHAPES, ids=lambda s: "shape" + "x".join(map(str, s)))
 def batch_shape(request):
     return request.param
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _clear_jax_caches():
+    """Free every compiled program after each test module.
+
+    A test module compiles its programs and reuses them; the next module compiles its
+    own. Keeping all of them made the suite peak above 4 GB; clearing per module keeps a
+    worker's memory to what one module needs.
+    """
+    yield
+    jax = sys.modules.get("jax")
+    if jax is not None:
+        jax.clear_caches()
+        _malloc_trim()
+
+
+def _malloc_trim():
+    """Give freed memory back to the OS (glibc keeps it otherwise, and RSS only grows)."""
+    name = ctypes.util.find_library("c")
+    if name and sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(name).malloc_trim(0)
+        except (OSError, AttributeError):
+            pass

@@ -9,28 +9,27 @@ has its own lane, `tests/test_float32_lane.py`.
 import functools
 
 import jax
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+# The grids, re-exported: test modules import them from here with the helpers.
+from ._params import (  # noqa: F401
+    AXIS_SEQS,
+    BATCH_SHAPES,
+    DTYPES,
+    EULER_SEQS,
+    INVALID_SEQS,
+    N_REF,
+    PROPER_EULER_SEQS,
+    TAIT_BRYAN_SEQS,
+)
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
-from scipy.spatial.transform import Rotation  # noqa: E402
 
 # --------------------------------------------------------------------------------------
 # Conventions, shapes, dtypes
 # --------------------------------------------------------------------------------------
-
-TAIT_BRYAN_SEQS = ("xyz", "xzy", "yxz", "yzx", "zxy", "zyx")
-PROPER_EULER_SEQS = ("xyx", "xzx", "yxy", "yzy", "zxz", "zyz")
-AXIS_SEQS = TAIT_BRYAN_SEQS + PROPER_EULER_SEQS
-#: The 24 Euler conventions: lowercase extrinsic, uppercase intrinsic (as SciPy).
-EULER_SEQS = tuple(AXIS_SEQS) + tuple(s.upper() for s in AXIS_SEQS)
-INVALID_SEQS = ("xxy", "xYz", "abc", "xy", "xyzx", "")
-
-BATCH_SHAPES = ((), (1,), (3, 1, 2, 1))
-DTYPES = (np.float32, np.float64)
-#: The batch size of every reference comparison: at least 1000 random inputs plus the
-#: special ones. Keeping one size everywhere lets JAX reuse its compiled primitives.
-N_REF = 1100
 
 AXES = np.eye(3)
 
