@@ -144,3 +144,59 @@ def test_console_example_prints_what_the_page_shows(where, cmd, expected, capsys
         expected = expected[:-1]
         got = got[: len(expected)]
     assert [g.rstrip() for g in got] == [e.rstrip() for e in expected], (where, cmd)
+
+
+def _documented_signatures():
+    """(page:line, name, text) of every `name(params)` in backticks on a page that is a
+    signature of a public function (it has a default or a `*`, or starts a table row), not an
+    example call."""
+    import jaxrot
+
+    public = set(jaxrot.__all__)
+    out = []
+    for page in PAGES:
+        for i, line in enumerate(page.read_text().splitlines(), 1):
+            for m in re.finditer(r"`(\w+)\(([^`()]*)\)`", line):
+                name, params = m.groups()
+                in_table = line.startswith("| `" + name + "(")  # a reference table row
+                if name in public and ("=" in params or "*" in params or in_table):
+                    out.append((f"{page.relative_to(ROOT)}:{i}", name, params))
+    return out
+
+
+def test_documented_signatures_are_the_real_ones():
+    import ast
+    import inspect
+
+    import jaxrot
+
+    found = _documented_signatures()
+    assert len(found) >= 5, found
+    wrong = []
+    for where, name, params in found:
+        try:
+            doc = ast.parse(f"def f({params}): pass").body[0].args
+        except SyntaxError:
+            wrong.append(f"{where}: `{name}({params})` is not a signature")
+            continue
+        real = inspect.signature(getattr(jaxrot, name)).parameters
+        doc_names = [a.arg for a in doc.posonlyargs + doc.args + doc.kwonlyargs]
+        kwonly = {a.arg for a in doc.kwonlyargs}
+        defaults = dict(zip([a.arg for a in doc.posonlyargs + doc.args][::-1], doc.defaults[::-1]))
+        defaults.update({a.arg: d for a, d in zip(doc.kwonlyargs, doc.kw_defaults) if d})
+        problems = []
+        if doc_names != list(real):
+            problems.append(f"parameters {doc_names} != {list(real)}")
+        for p in real.values():
+            if p.name not in doc_names:
+                continue
+            if (p.kind is p.KEYWORD_ONLY) != (p.name in kwonly):
+                problems.append(f"`{p.name}` keyword-only is {p.kind is p.KEYWORD_ONLY}")
+            if p.name in defaults and p.default is not p.empty:
+                if ast.literal_eval(defaults[p.name]) != p.default:
+                    problems.append(f"`{p.name}` defaults to {p.default!r}")
+            elif p.name in defaults:
+                problems.append(f"`{p.name}` has no default")
+        if problems:
+            wrong.append(f"{where}: `{name}({params})`: " + "; ".join(problems))
+    assert not wrong, "\n".join(wrong)
