@@ -200,3 +200,15 @@ def test_documented_signatures_are_the_real_ones():
         if problems:
             wrong.append(f"{where}: `{name}({params})`: " + "; ".join(problems))
     assert not wrong, "\n".join(wrong)
+
+
+def test_index_lists_the_test_extras():
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"
+    ]["test"]
+    names = {re.split(r"[<>=\[ ]", e)[0] for e in extras}
+    line = next(x for x in (ROOT / "docs/index.md").read_text().splitlines() if '".[test]"' in x)
+    listed = {n.strip() for n in line.split("# +")[1].split(",")}
+    assert listed == names, (listed, names)
