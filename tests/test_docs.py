@@ -203,7 +203,7 @@ def test_documented_signatures_are_the_real_ones():
 
 
 def test_index_lists_the_test_extras():
-    import tomllib
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
 
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
         "optional-dependencies"
