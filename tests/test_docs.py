@@ -182,8 +182,12 @@ def test_documented_signatures_are_the_real_ones():
         real = inspect.signature(getattr(jaxrot, name)).parameters
         doc_names = [a.arg for a in doc.posonlyargs + doc.args + doc.kwonlyargs]
         kwonly = {a.arg for a in doc.kwonlyargs}
-        defaults = dict(zip([a.arg for a in doc.posonlyargs + doc.args][::-1], doc.defaults[::-1]))
-        defaults.update({a.arg: d for a, d in zip(doc.kwonlyargs, doc.kw_defaults) if d})
+        defaults = dict(
+            zip([a.arg for a in doc.posonlyargs + doc.args][::-1], doc.defaults[::-1], strict=False)
+        )
+        defaults.update(
+            {a.arg: d for a, d in zip(doc.kwonlyargs, doc.kw_defaults, strict=True) if d}
+        )
         problems = []
         if doc_names != list(real):
             problems.append(f"parameters {doc_names} != {list(real)}")
