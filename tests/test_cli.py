@@ -559,17 +559,9 @@ NOT_UNIQUE = {
 
 @pytest.mark.parametrize("name", list(NOT_UNIQUE))
 def test_project_without_a_unique_nearest_rotation_is_exit_2(capsys, monkeypatch, name):
-    """`--project` of a matrix whose nearest rotation is not unique must not print one.
-
-    The CLI turns any non-finite result into exit 2; that this applies here depends on
-    `project_to_rotation` returning NaN for these matrices (a fix on another branch).
-    Until that lands the test is an expected failure; afterwards it must pass.
-    """
-    import jaxrot
-
+    """`--project` of a matrix whose nearest rotation is not unique must not print one:
+    `project_to_rotation` gives NaN for it and the CLI turns that into exit 2."""
     M = NOT_UNIQUE[name]
-    if np.all(np.isfinite(np.asarray(jaxrot.project_to_rotation(M)))):
-        pytest.xfail(f"project_to_rotation({name} matrix) is not NaN yet")
     args = ["convert", "--from", "matrix", "--to", "quat", "--project"]
     code, out, err = call(capsys, monkeypatch, *args, *map(repr, M.reshape(-1).tolist()))
     assert_bad(code, out, err, "nearest rotation is not unique", "singular values")

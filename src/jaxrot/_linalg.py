@@ -10,9 +10,9 @@ from ._numerics import (
     _fmt_shape,
     check_broadcast,
     check_shape,
+    compute_dtype,
     default_atol,
     float_input,
-    safe_reciprocal,
 )
 
 
@@ -145,36 +145,79 @@ def is_rotation(
 # `jnp.linalg.svd` / `eigh` differentiate *every* singular or eigen vector, with factors
 # 1/(s_i^2 - s_j^2) that are infinite as soon as two singular values repeat: at every
 # rotation matrix, for isotropic point clouds, at half-turns. What we return (the polar
-# factor, the top eigenvector) is smooth there, so we differentiate only that.
+# factor, the top eigenvector) is smooth there, so we differentiate only that, and the
+# tangent rules are closed forms in the primal outputs (no decomposition inside), so
+# that differentiating them again (`jax.hessian`) stays finite too.
+
+
+def _polar_svd(M):
+    """U' and Vᵀ of M = U' diag(s') Vᵀ with the sign fix d = det(U Vᵀ) folded into the
+    last column of U' and the last singular value s'_n = d s_n."""
+    U, s, Vt = jnp.linalg.svd(M, full_matrices=False)
+    d = jnp.sign(jnp.linalg.det(U @ Vt))
+    d = jnp.where(d == 0, 1.0, d)
+    return U.at[..., :, -1].multiply(d[..., None]), s.at[..., -1].multiply(d), Vt
+
+
+def _polar_gap(M):
+    """(s'_{n-1} + s'_n, s_1): the smallest eigenvalue of the Sylvester operator
+    Ω ↦ Ω P + P Ω on skew Ω (its eigenvalues are s'_i + s'_j, i < j), and the scale."""
+    _, s, _ = _polar_svd(jax.lax.stop_gradient(M))
+    return s[..., -2] + s[..., -1], s[..., 0]
+
+
+def _polar_unique(M):
+    """Whether the nearest rotation is unique: s'_{n-1} + s'_n > 8 n eps s_1."""
+    n = M.shape[-1]
+    if n < 2:
+        return jnp.ones(M.shape[:-2], bool)  # SO(1) = {1}
+    gap, scale = _polar_gap(M)
+    return gap > 8 * n * jnp.finfo(M.dtype).eps * scale
+
+
+def _skew_basis(n, dtype):
+    """Orthonormal basis (e_i e_jᵀ - e_j e_iᵀ)/√2, i < j, of the skew n×n matrices."""
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    B = jnp.zeros((len(pairs), n, n), dtype)
+    for a, (i, j) in enumerate(pairs):
+        B = B.at[a, i, j].set(0.5**0.5).at[a, j, i].set(-(0.5**0.5))
+    return B
 
 
 @jax.custom_jvp
 def polar_rotation(M):
     """U diag(1, ..., 1, d) Vᵀ with M = U Σ Vᵀ and d = det(U Vᵀ) (no checks)."""
-    U, _, Vt = jnp.linalg.svd(M, full_matrices=False)
-    return U.at[..., :, -1].multiply(_reflection_sign(U, Vt)[..., None]) @ Vt
-
-
-def _reflection_sign(U, Vt):
-    d = jnp.sign(jnp.linalg.det(U @ Vt))
-    return jnp.where(d == 0, 1.0, d)
+    U, _, Vt = _polar_svd(M)
+    return U @ Vt
 
 
 @polar_rotation.defjvp
 def _polar_rotation_jvp(primals, tangents):
     (M,), (dM,) = primals, tangents
-    U, s, Vt = jnp.linalg.svd(M, full_matrices=False)
-    d = _reflection_sign(U, Vt)[..., None]
-    Uf = U.at[..., :, -1].multiply(d)
-    sf = s.at[..., -1].multiply(d[..., 0])
-    # With U' = U D and s' = D s, M = U' diag(s') Vᵀ = R P, P = V diag(s') Vᵀ symmetric,
-    # R = U' Vᵀ. From dM = dR P + R dP with dR = R Ω (Ω antisymmetric):
-    # Vᵀ(Ω P + P Ω)V = X - Xᵀ with X = U'ᵀ dM V, so Ω̂_ij = (X_ij - X_ji) / (s'_i + s'_j).
-    X = jnp.swapaxes(Uf, -1, -2) @ dM @ jnp.swapaxes(Vt, -1, -2)
-    denom = sf[..., :, None] + sf[..., None, :]
-    omega = (X - jnp.swapaxes(X, -1, -2)) * safe_reciprocal(denom, s[..., :1, None])
-    R = Uf @ Vt
-    return R, Uf @ omega @ Vt
+    R = polar_rotation(M)
+    n = M.shape[-1]
+    if n == 1:
+        return R, jnp.zeros_like(R)
+    # M = R P with P = Rᵀ M symmetric; dM = R Ω P + R dP with Ω skew gives the Sylvester
+    # equation Ω P + P Ω = Rᵀ dM - dMᵀ R (Higham 1986), solved on the skew basis. In 3×3
+    # this is ω = (tr(P) I - P)⁻¹ vee(...). Everything here is a closed form of R and M,
+    # so the rule differentiates again without a decomposition's 1/(s_i - s_j).
+    Rt = jnp.swapaxes(R, -1, -2)
+    P = Rt @ M
+    P = 0.5 * (P + jnp.swapaxes(P, -1, -2))
+    A = Rt @ dM
+    A = A - jnp.swapaxes(A, -1, -2)
+    B = _skew_basis(n, M.dtype)
+    K = jnp.einsum("aij,...bij->...ab", B, B @ P[..., None, :, :] + P[..., None, :, :] @ B)
+    # Where the nearest rotation is not unique (K singular) the derivative is undefined:
+    # 0 there, without a NaN in the transpose (reverse mode) either.
+    ok = _polar_unique(M)
+    eye = jnp.eye(K.shape[-1], dtype=K.dtype)
+    K = jnp.where(ok[..., None, None], K, eye)
+    a = jnp.einsum("aij,...ij->...a", B, A)
+    w = jnp.linalg.solve(K, a[..., None])[..., 0]
+    w = jnp.where(ok[..., None], w, 0.0)
+    return R, R @ jnp.einsum("...a,aij->...ij", w, B)
 
 
 @jax.custom_jvp
@@ -186,39 +229,65 @@ def top_eigenvector(N):
 @top_eigenvector.defjvp
 def _top_eigenvector_jvp(primals, tangents):
     (N,), (dN,) = primals, tangents
-    vals, vecs = jnp.linalg.eigh(N)
-    top = vecs[..., :, -1]
-    # First-order perturbation of a simple eigenvector:
-    # dv = sum_{j != top} v_j (v_jᵀ dN v) / (lambda_top - lambda_j).
+    v = top_eigenvector(N)
+    n = N.shape[-1]
+    # dv = (λ I - N)⁺ (I - v vᵀ) dN v; on the complement of v the pseudo-inverse is the
+    # inverse of K = λ I - N + v vᵀ (K v = v), so a solve replaces the eigenvectors whose
+    # derivative is NaN where the rest of the spectrum repeats (duplicated quaternions).
     dN = 0.5 * (dN + jnp.swapaxes(dN, -1, -2))
-    proj = jnp.einsum("...ij,...ik,...k->...j", vecs, dN, top)
-    gap = vals[..., -1:] - vals
-    scale = jnp.max(jnp.abs(vals), axis=-1, keepdims=True)
-    coeff = proj * safe_reciprocal(gap, scale).at[..., -1].set(0.0)
-    return top, jnp.einsum("...ij,...j->...i", vecs, coeff)
+    Nv = jnp.einsum("...ij,...j->...i", N, v)
+    lam = jnp.sum(v * Nv, axis=-1)
+    vvt = v[..., :, None] * v[..., None, :]
+    eye = jnp.eye(n, dtype=N.dtype)
+    K = lam[..., None, None] * eye - N + vvt
+    rhs = jnp.einsum("...ij,...j->...i", dN, v)
+    rhs = rhs - v * jnp.sum(v * rhs, axis=-1, keepdims=True)
+    # A repeated top eigenvalue has no unique eigenvector: derivative 0 there.
+    vals = jnp.linalg.eigvalsh(jax.lax.stop_gradient(N))
+    scale = jnp.max(jnp.abs(vals), axis=-1)
+    ok = (vals[..., -1] - vals[..., -2]) > 64 * jnp.finfo(N.dtype).eps * scale
+    K = jnp.where(ok[..., None, None], K, eye)
+    dv = jnp.linalg.solve(K, rhs[..., None])[..., 0]
+    return v, jnp.where(ok[..., None], dv, 0.0)
 
 
 def project_to_rotation(M: Float[ArrayLike, "*batch n n"]) -> Float[Array, "*batch n n"]:
-    r"""The rotation nearest to `M` in the Frobenius norm.
+    r"""The rotation nearest to `M` in the Frobenius norm, or NaN where it is not unique.
 
     With the SVD $M = U \Sigma V^T$, the answer is $U \operatorname{diag}(1, \dots, 1, d) V^T$
     with $d = \det(U V^T)$: the sign fix flips the least significant direction so that the
     result never contains a reflection (Kabsch 1976; Higham 1986). For $M \in SO(n)$ the
     result is $M$.
 
-    The derivative is that of the polar factor, $dR = R\,\Omega$ with
-    $\hat\Omega_{ij} = (X_{ij} - X_{ji}) / (\sigma'_i + \sigma'_j)$ in the singular basis
-    (Higham 1986), so it is finite at rotation matrices, where the singular values repeat;
-    where $\sigma'_i + \sigma'_j = 0$ (not differentiable) that term is set to 0.
+    **Uniqueness.** With the signed singular values $\sigma'_i = \sigma_i$ ($i < n$),
+    $\sigma'_n = d\,\sigma_n$, the nearest rotation is unique exactly when
+    $\sigma'_{n-1} + \sigma'_n > 0$: always for $\det M > 0$; for $\det M = 0$ when the
+    rank is $n - 1$; for $\det M < 0$ when the smallest singular value is simple. Where
+    $\sigma_{n-1} + d\,\sigma_n \le 8 n \varepsilon\, \sigma_1$ ($\varepsilon$ of the dtype
+    the computation runs in) the result is all NaN: the zero matrix, rank $\le n - 2$,
+    and reflections such as $\operatorname{diag}(1, 1, -1)$. For $n = 1$ the answer is
+    always $[[1]]$.
+
+    **Derivative.** That of the polar factor $M = R P$: $dR = R\,\Omega$ with $\Omega$ skew
+    solving $\Omega P + P \Omega = R^T dM - dM^T R$, $P = R^T M$ (Higham 1986); in 3×3,
+    $\omega = (\operatorname{tr}(P) I - P)^{-1} \operatorname{vee}(R^T dM - dM^T R)$. The
+    operator has eigenvalues $\sigma'_i + \sigma'_j > 0$ wherever the result is unique,
+    so the derivative is finite there, rotation matrices (repeated singular values)
+    included; the rule is a closed form in $R$ and $M$, so second derivatives are finite
+    too.
 
     **Arguments:**
 
-    - `M`: square matrices, shape `(..., n, n)`.
+    - `M`: square matrices, shape `(..., n, n)`; float16 and bfloat16 are computed in
+      float32 and returned in the input dtype.
 
     **Returns:**
 
-    Rotation matrices, shape `(..., n, n)`.
+    Rotation matrices, shape `(..., n, n)`, or NaN where the nearest rotation is not unique.
     """
     M = float_input("project_to_rotation", "M", M)
     _check_square("project_to_rotation", "M", M)
-    return polar_rotation(M)
+    dtype = M.dtype
+    M = M.astype(compute_dtype(dtype))
+    R = jnp.where(_polar_unique(M)[..., None, None], polar_rotation(M), jnp.nan)
+    return R.astype(dtype)
