@@ -177,3 +177,93 @@ def test_project_to_rotation_fixes_rotations(dtype):
     P = jaxrot.project_to_rotation(noisy.astype(dtype))
     assert_rotation_matrices(P, 100 * tol(dtype), "P(noisy)")
     assert_close(P, rounded(R, dtype), 1e-3, "P(noisy) near R")
+
+
+def _with_singular_values(rng, s, det_sign):
+    """Random Q1 diag(s) Q2 with the sign of its determinant set to `det_sign`."""
+    n = s.shape[-1]
+    Q1 = np.linalg.qr(rng.normal(size=s.shape[:-1] + (n, n)))[0]
+    Q2 = np.linalg.qr(rng.normal(size=s.shape[:-1] + (n, n)))[0]
+    M = np.einsum("...ij,...j,...kj->...ik", Q1, s, Q2)
+    flip = np.sign(np.linalg.det(M)) != det_sign
+    M[flip, :, 0] *= -1  # a column sign change keeps the singular values
+    return M
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_project_to_rotation_nan_where_not_unique(dtype, n):
+    """NaN exactly where s_{n-1} + sign(det) s_n vanishes; a rotation everywhere else,
+    near the boundary included (1e-3 relative above the tolerance)."""
+    rng = np.random.default_rng(40 + n)
+    k = 300
+    scale = 10.0 ** rng.uniform(-15, 15, (k, 1))
+    s = np.sort(rng.uniform(0.5, 2.0, (k, n)), axis=-1)[:, ::-1] * scale
+    tied = s.copy()
+    tied[:, -1] = tied[:, -2]  # reflections whose smallest singular value is shared
+    low = s.copy()
+    low[:, -2:] = 0.0  # rank n - 2
+    zero = np.zeros((1, n, n))
+    bad = np.concatenate(
+        [_with_singular_values(rng, tied, -1), _with_singular_values(rng, low, 1), zero]
+    )
+    gap = s.copy()
+    gap[:, -1] = s[:, -2] * (1 - 1e-3)  # det < 0 with a simple smallest value
+    rank1 = s.copy()
+    rank1[:, -1] = 0.0  # rank n - 1: unique
+    good = np.concatenate(
+        [
+            _with_singular_values(rng, gap, -1),
+            _with_singular_values(rng, rank1, 1),
+            _with_singular_values(rng, tied, 1),  # det > 0: ties do not matter
+        ]
+    )
+    P = jaxrot.project_to_rotation(np.concatenate([bad, good]).astype(dtype))
+    Pbad, P = np64(P[: len(bad)]), P[len(bad) :]
+    assert np.all(np.isnan(Pbad)), np.flatnonzero(~np.all(np.isnan(Pbad), axis=(-2, -1)))
+    assert_rotation_matrices(P, 100 * tol(dtype), "unique nearest rotations")
+    assert_close(P, _np_project(rounded(good, dtype)), 1e3 * tol(dtype), "vs NumPy SVD")
+
+
+def test_project_to_rotation_half_precision():
+    rng = np.random.default_rng(47)
+    M = rng.normal(size=(50, 3, 3))
+    for half in (jnp.float16, jnp.bfloat16):
+        Mh = jnp.asarray(M, half)
+        P = jaxrot.project_to_rotation(Mh)
+        assert P.dtype == half
+        ref = _np_project(np.asarray(Mh.astype(jnp.float32), np.float64))
+        assert_close(np.asarray(P.astype(jnp.float32)), ref, 8 * float(jnp.finfo(half).eps))
+        assert np.all(np.isnan(np.asarray(jaxrot.project_to_rotation(jnp.zeros((3, 3), half)))))
+
+
+def test_project_to_rotation_derivatives():
+    """Forward and reverse mode agree with central differences, at rotations (all
+    singular values equal) and at generic matrices; Hessians are finite and agree with
+    differences of the gradient."""
+    import jax
+
+    rng = np.random.default_rng(48)
+    pts = np.concatenate([sample_matrices()[:20], rng.normal(size=(10, 3, 3))])
+    pts[0] = np.eye(3)
+    C = rng.normal(size=(3, 3))
+    E = rng.normal(size=(3, 3))
+
+    def f(M):
+        return jnp.sum(C * jaxrot.project_to_rotation(M))
+
+    @jax.jit
+    @jax.vmap
+    def check(M):
+        g = jax.grad(f)(M)
+        jf = jax.jacfwd(f)(M)
+        H = jax.hessian(f)(M)
+        h = 1e-5
+        fd = (f(M + h * E) - f(M - h * E)) / (2 * h)
+        gfd = (jax.grad(f)(M + h * E) - jax.grad(f)(M - h * E)) / (2 * h)
+        return g, jf, jnp.sum(g * E) - fd, H, jnp.einsum("ijkl,kl->ij", H, E) - gfd
+
+    g, jf, err1, H, err2 = check(jnp.asarray(pts))
+    assert_close(g, jf, 1e-12, "jacrev = jacfwd")
+    assert np.all(np.isfinite(np64(H)))
+    assert np.max(np.abs(np64(err1))) < 1e-8
+    assert np.max(np.abs(np64(err2))) < 1e-7 * (1 + np.max(np.abs(np64(H))))

@@ -287,7 +287,9 @@ def project_to_rotation(M: Float[ArrayLike, "*batch n n"]) -> Float[Array, "*bat
     """
     M = float_input("project_to_rotation", "M", M)
     _check_square("project_to_rotation", "M", M)
-    dtype = M.dtype
-    M = M.astype(compute_dtype(dtype))
-    R = jnp.where(_polar_unique(M)[..., None, None], polar_rotation(M), jnp.nan)
-    return R.astype(dtype)
+    return _project_jit(M.astype(compute_dtype(M.dtype))).astype(M.dtype)
+
+
+@jax.jit
+def _project_jit(M):
+    return jnp.where(_polar_unique(M)[..., None, None], polar_rotation(M), jnp.nan)
