@@ -82,6 +82,44 @@ def test_so2_angle_half_turn_signed_zero():
     assert got == np.pi, f"so2_angle(-I) = {got!r}: must be +pi (range (-pi, pi]), not -pi"
 
 
+def test_so2_angle_derivative_is_continuous_through_the_wrap(dtype):
+    """d/da so2_angle(so2_matrix(a)) = 1 for every a, at +-pi, their neighbouring floats
+    and far around the circle (the wrap to (-pi, pi] shifts the value, not the slope);
+    the second derivative is 0. With respect to the matrix the gradient at the
+    half-turn is the same however its zeros are signed."""
+    import jax
+
+    pi = dtype(np.pi)
+    near = [pi, -pi, dtype(-np.pi + 1e-12), dtype(np.pi - 1e-12)]
+    for p in (pi, -pi):
+        near += [np.nextafter(p, dtype(0)), np.nextafter(p, 2 * p)]
+    a = np.concatenate([near, np.random.default_rng(37).uniform(-20, 20, 200)]).astype(dtype)
+
+    def f(t):
+        return jaxrot.so2_angle(jaxrot.so2_matrix(t))
+
+    g, h = jax.jit(jax.vmap(lambda t: (jax.grad(f)(t), jax.grad(jax.grad(f))(t))))(a)
+    assert g.dtype == dtype
+    # 1 up to the rounding of cos^2 + sin^2 (before the fix, 0 at -pi).
+    err = np.abs(np.asarray(g) - 1.0)
+    assert np.all(err <= 4 * np.finfo(dtype).eps), a[err > 4 * np.finfo(dtype).eps]
+    assert np.all(np.abs(np.asarray(h)) <= 10 * tol(dtype))
+    for zero in (0.0, -0.0):
+        R = np.array([[-1.0, -zero], [zero, -1.0]], dtype)
+        assert_close(jax.grad(jaxrot.so2_angle)(R), [[0.0, 0.0], [-1.0, 0.0]], 0.0)
+
+
+def test_so2_to_complex_half_precision():
+    """float16 and bfloat16 matrices give complex64 (no half-precision complex type)."""
+    a = np.linspace(-np.pi, np.pi, 17)
+    for half in (jnp.float16, jnp.bfloat16):
+        R = jaxrot.so2_matrix(jnp.asarray(a, half))
+        z = jaxrot.so2_to_complex(R)
+        assert z.dtype == jnp.complex64 and z.shape == a.shape
+        expected = np.asarray(R[..., 0, 0], np.float32) + 1j * np.asarray(R[..., 1, 0], np.float32)
+        assert np.array_equal(np.asarray(z), expected)
+
+
 def test_so2_reflection(dtype):
     a = _angles(36).astype(dtype)
     T = jaxrot.so2_reflection(a)

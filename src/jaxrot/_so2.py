@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from ._numerics import atan2, float_input, sincos
+from ._numerics import atan2, compute_dtype, float_input, sincos
 
 
 def _mat2(a, b, c, d):
@@ -47,8 +47,9 @@ def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
     """
     R = float_input("so2_angle", "R", R, (2, 2))
     a = atan2(R[..., 1, 0], R[..., 0, 0])
-    # atan2(-0.0, -1) is -pi; the documented range is (-pi, pi].
-    return jnp.where(a == -jnp.pi, jnp.pi, a)
+    # atan2(-0.0, -1) is -pi; the documented range is (-pi, pi]. Shift by 2 pi rather than
+    # replace by the constant pi, so that the derivative (1 along so2_matrix) survives.
+    return a + jnp.where(a == -jnp.pi, 2 * jnp.pi, 0.0).astype(a.dtype)
 
 
 def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
@@ -109,7 +110,9 @@ def so2_to_complex(R: Float[ArrayLike, "*batch 2 2"]) -> Complex[Array, "*batch"
 
     **Returns:**
 
-    Complex numbers, shape `(...)` (complex64 from float32, complex128 from float64).
+    Complex numbers, shape `(...)` (complex64 from float32, complex128 from float64;
+    float16 and bfloat16 give complex64, as there is no half-precision complex type).
     """
     R = float_input("so2_to_complex", "R", R, (2, 2))
+    R = R.astype(compute_dtype(R.dtype))
     return jax.lax.complex(R[..., 0, 0], R[..., 1, 0])
