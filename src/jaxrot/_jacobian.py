@@ -31,6 +31,7 @@ from ._axis_angle import rotvec_to_matrix
 from ._euler import euler_to_matrix, parse_seq
 from ._linalg import skew, vee
 from ._numerics import (
+    compute_dtype,
     float_input,
     half_cot_term,
     one_minus_cos_over_sq,
@@ -185,8 +186,10 @@ def gimbal_lock_margin(
     """
     seq = _check_seq("gimbal_lock_margin", seq)
     angles = float_input("gimbal_lock_margin", "angles", angles, (3,))
+    dtype = angles.dtype
+    angles = angles.astype(compute_dtype(dtype))
     E = _rate_matrix(lambda a: euler_to_matrix(a, seq), angles, "space")
-    return singular_values(E)[..., -1]
+    return singular_values(E)[..., -1].astype(dtype)
 
 
 # --------------------------------------------------------------------------------------
@@ -301,23 +304,100 @@ def _check_matrix(fn: str, J):
     return J
 
 
+def _clusters(s):
+    """Groups of tied singular values (descending `s`): boolean (..., k, k), True where
+    s_i and s_j are chained by consecutive gaps of at most 64 eps s_1."""
+    tiny = 64 * jnp.finfo(s.dtype).eps * s[..., :1]
+    breaks = (s[..., :-1] - s[..., 1:]) > tiny
+    label = jnp.concatenate([jnp.zeros_like(breaks[..., :1]), breaks], -1).cumsum(-1)
+    return label[..., :, None] == label[..., None, :]
+
+
+def _inverse_where(x, zero):
+    return jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, x))
+
+
+@jax.custom_jvp
+def _svd_frames(J):
+    """Thin SVD (U, s, Vᵀ) of J with m >= n, whose derivative is finite at ties."""
+    return jnp.linalg.svd(J, full_matrices=False)
+
+
+@_svd_frames.defjvp
+def _svd_frames_jvp(primals, tangents):
+    (J,), (dJ,) = primals, tangents
+    U, s, Vt = _svd_frames(J)
+    V = jnp.swapaxes(Vt, -1, -2)
+    X = jnp.swapaxes(U, -1, -2) @ dJ @ V
+    Xt = jnp.swapaxes(X, -1, -2)
+    # With dU = U Ω_U (+ the part off the range of U), dV = V Ω_V: X = Ω_U S + dS - S Ω_V,
+    # so Ω_U - Ω_V = (X - Xᵀ)/(s_i + s_j) and Ω_U + Ω_V = (X + Xᵀ)/(s_j - s_i). Within a
+    # tied group the second is a free rotation of the group's basis (set 0); the sums
+    # of a group's singular values, all that `singular_values` differentiates, do not
+    # depend on it.
+    tiny = 64 * jnp.finfo(s.dtype).eps * s[..., :1, None]
+    si, sj = s[..., :, None], s[..., None, :]
+    diff = (X - Xt) * _inverse_where(si + sj, si + sj <= tiny)
+    summ = (X + Xt) * _inverse_where(sj - si, _clusters(s))
+    om_u, om_v = 0.5 * (summ + diff), 0.5 * (summ - diff)
+    inv_s = _inverse_where(s, s <= tiny[..., 0])
+    off = dJ @ V - U @ (jnp.swapaxes(U, -1, -2) @ dJ @ V)  # (I - U Uᵀ) dJ V
+    dU = U @ om_u + off * inv_s[..., None, :]
+    dVt = jnp.swapaxes(V @ om_v, -1, -2)
+    return (U, s, Vt), (dU, jnp.diagonal(X, axis1=-2, axis2=-1), dVt)
+
+
+@jax.custom_jvp
+def _singular_values(J):
+    return jnp.linalg.svd(J, compute_uv=False)
+
+
+@_singular_values.defjvp
+def _singular_values_jvp(primals, tangents):
+    (J,), (dJ,) = primals, tangents
+    U, s, Vt = _svd_frames(J)
+    # ds_i = u_iᵀ dJ v_i for a simple value; a tied group gets the mean over the group,
+    # the derivative of the group's mean (a smooth function of J near the tie).
+    ds = jnp.einsum("...ji,...jk,...ik->...i", U, dJ, Vt)
+    same = _clusters(s).astype(s.dtype)
+    ds = jnp.einsum("...ij,...j->...i", same / jnp.sum(same, -1, keepdims=True), ds)
+    return s, ds
+
+
 def singular_values(J: Float[ArrayLike, "*batch m n"]) -> Float[Array, "*batch k"]:
     r"""Singular values of a (batch of) matrices, in descending order.
 
     $$J = U \operatorname{diag}(\sigma_1, \dots, \sigma_k) V^T, \qquad
     \sigma_1 \ge \dots \ge \sigma_k \ge 0, \quad k = \min(m, n).$$
 
+    **Derivative.** For a simple singular value, $d\sigma_i = u_i^T\, dJ\, v_i$. Where
+    singular values tie (consecutive gaps of at most $64\varepsilon\sigma_1$, e.g. all
+    three at a rotation) each value is not differentiable, and every member of the
+    tied group gets the mean of the group's one-sided derivatives,
+    $\frac{1}{|G|}\sum_{j \in G} u_j^T\, dJ\, v_j$: the derivative of the group's mean,
+    which is smooth there. Second derivatives are those of the same group means, finite
+    at ties; terms with $1/\sigma_i$ for $\sigma_i = 0$ (rectangular $J$ losing rank)
+    are set to 0.
+
     **Arguments:**
 
-    - `J`: shape `(..., m, n)`.
+    - `J`: shape `(..., m, n)`; float16 and bfloat16 are computed in float32 and
+      returned in the input dtype.
 
     **Returns:**
 
-    σ of shape `(..., min(m, n))`, σ₁ ≥ σ₂ ≥ ... ≥ 0. Differentiable (also where
-    singular values repeat, since no singular vectors are returned).
+    σ of shape `(..., min(m, n))`, σ₁ ≥ σ₂ ≥ ... ≥ 0.
     """
     J = _check_matrix("singular_values", J)
-    return jnp.linalg.svd(J, compute_uv=False)
+    return _singular_values_any(J.astype(compute_dtype(J.dtype))).astype(J.dtype)
+
+
+def _singular_values_any(J):
+    if min(J.shape[-2:]) == 0:
+        return jnp.linalg.svd(J, compute_uv=False)
+    if J.shape[-2] < J.shape[-1]:
+        J = jnp.swapaxes(J, -1, -2)
+    return _singular_values(J)
 
 
 def numerical_rank(
@@ -334,7 +414,8 @@ def numerical_rank(
 
     **Arguments:**
 
-    - `J`: shape `(..., m, n)`.
+    - `J`: shape `(..., m, n)`; float16 and bfloat16 are computed in float32, with the
+      default `rtol` from the input dtype's eps.
     - `rtol`: relative threshold (keyword-only); default as above.
 
     **Returns:**
@@ -345,7 +426,7 @@ def numerical_rank(
     m, n = J.shape[-2:]
     if rtol is None:
         rtol = max(m, n) * float(jnp.finfo(J.dtype).eps)
-    s = jnp.linalg.svd(J, compute_uv=False)
+    s = jnp.linalg.svd(J.astype(compute_dtype(J.dtype)), compute_uv=False)
     if s.shape[-1] == 0:
         return jnp.zeros(s.shape[:-1], dtype=jnp.int32)
     tol = rtol * s[..., :1]
