@@ -357,6 +357,120 @@ def test_numerical_rank_and_singular_values_batched():
     assert int(numerical_rank(np.eye(3, dtype=np.float32))) == 3
 
 
+def _tied_matrices(rng, k=12):
+    """Square 3×3 matrices with known groups of tied singular values: rotations (one
+    group of 3), Q1 diag(2, 1, 1) Q2 and Q1 diag(3, 3, 1) Q2 (a pair), and generic ones.
+    Returns the matrices and, per matrix, the group label of each singular value."""
+    Q1 = np.linalg.qr(rng.normal(size=(4 * k, 3, 3)))[0]
+    Q2 = np.linalg.qr(rng.normal(size=(4 * k, 3, 3)))[0]
+    s = np.repeat([[1.0, 1, 1], [2, 1, 1], [3, 3, 1], [3, 2, 1]], k, axis=0)
+    labels = np.repeat([[0, 0, 0], [0, 1, 1], [0, 0, 1], [0, 1, 2]], k, axis=0)
+    J = np.einsum("bij,bj,bkj->bik", Q1, s, Q2)
+    J[0] = np.asarray(jaxrot.rx(0.3))
+    return J, labels
+
+
+def _group_mean(x, labels):
+    same = labels[..., :, None] == labels[..., None, :]
+    return np.einsum("...ij,...j->...i", same / same.sum(-1, keepdims=True), x)
+
+
+def test_singular_values_derivative_at_ties():
+    """Where singular values tie, each member's derivative is the mean of the group's
+    one-sided derivatives (forward and reverse mode alike); simple ones are u_iᵀ dJ v_i.
+    rx(0.3) with dJ = e_0 e_1ᵀ: one-sided (0.5, 0, -0.5), returned (0, 0, 0)."""
+    rng = np.random.default_rng(41)
+    J, labels = _tied_matrices(rng)
+    E = rng.normal(size=J.shape)
+    E[0] = np.eye(3)[:, [1]] * np.eye(3)[[0], :]  # e_0 e_1ᵀ
+
+    @fast_jit
+    @jax.vmap
+    def derivatives(J, E):
+        fwd = jax.jvp(singular_values, (J,), (E,))[1]
+        rev = jnp.einsum("kij,ij->k", jax.jacrev(singular_values)(J), E)
+        return fwd, rev
+
+    fwd, rev = derivatives(jnp.asarray(J), jnp.asarray(E))
+    h = 1e-7
+    one_sided = (np.linalg.svd(J + h * E, compute_uv=False) - np.linalg.svd(J, compute_uv=False)) / h
+    assert_close(one_sided[0], [0.5, 0.0, -0.5], 1e-6, "rx(0.3), e_0 e_1ᵀ one-sided")
+    assert_close(fwd[0], [0.0, 0.0, 0.0], 1e-12, "rx(0.3), e_0 e_1ᵀ returned")
+    assert_close(fwd, _group_mean(one_sided, labels), 1e-5, "jvp = group mean of one-sided")
+    assert_close(rev, fwd, 1e-12, "jacrev = jacfwd")
+    # Forward-mode on a rectangular batch (9×3 with a tied pair, 3×5 transposed).
+    U = np.linalg.qr(rng.normal(size=(9, 3)))[0]
+    A = U * [2.0, 0.5, 0.5] @ np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    for M in (A, A.T):
+        dM = rng.normal(size=M.shape)
+        d = jax.jvp(singular_values, (jnp.asarray(M),), (jnp.asarray(dM),))[1]
+        fd = (np.linalg.svd(M + h * dM, compute_uv=False) - [2.0, 0.5, 0.5]) / h
+        assert_close(d, _group_mean(fd, np.array([0, 1, 1])), 1e-5, f"shape {M.shape}")
+
+
+def test_singular_values_second_derivatives():
+    """Hessians are finite at ties; for f = Σ c_i σ_i with c constant on each tied group
+    (smooth there) and at generic points they agree with differences of the gradient,
+    for square and rectangular (9×3, 3×5, rank-deficient 9×3) matrices."""
+    rng = np.random.default_rng(42)
+    J, labels = _tied_matrices(rng, k=4)
+    c = np.array([3.0, 2.0, 1.0])[labels]  # equal weights within a group
+    E = rng.normal(size=J.shape)
+    h = 1e-5
+
+    def f(J, c):
+        return jnp.sum(c * singular_values(J))
+
+    @fast_jit
+    @jax.vmap
+    def check(J, c, E):
+        H = jax.hessian(f)(J, c)
+        gfd = (jax.grad(f)(J + h * E, c) - jax.grad(f)(J - h * E, c)) / (2 * h)
+        return H, jnp.einsum("ijkl,kl->ij", H, E) - gfd
+
+    # Also the Hessian of each value alone at rotations (all three tied): only finite.
+    n = len(J)
+    J = np.concatenate([J, np.repeat(J[:4], 3, 0)])
+    c = np.concatenate([c, np.tile(np.eye(3), (4, 1))])
+    E = np.concatenate([E, np.repeat(E[:4], 3, 0)])
+    H, err = check(jnp.asarray(J), jnp.asarray(c), jnp.asarray(E))
+    assert np.all(np.isfinite(np.asarray(H)))
+    scale = 1 + np.max(np.abs(np.asarray(H[:n])))
+    assert np.max(np.abs(np.asarray(err[:n]))) < 1e-6 * scale
+    # 9×3: generic, and rank 2 (σ_3 = 0 is |.|-like: finite, nothing to compare with).
+    low = rng.normal(size=(9, 2)) @ rng.normal(size=(2, 3))
+    M = np.stack([rng.normal(size=(9, 3)), low])
+    H, err = check(jnp.asarray(M), jnp.ones((2, 3)), jnp.asarray(rng.normal(size=M.shape)))
+    assert np.all(np.isfinite(np.asarray(H)))
+    assert np.max(np.abs(np.asarray(err[0]))) < 1e-6 * (1 + np.max(np.abs(np.asarray(H[0]))))
+
+
+def test_half_precision_singular_values_rank_and_margin():
+    """float16 and bfloat16 are computed in float32 and returned in the input dtype."""
+    rng = np.random.default_rng(43)
+    J = rng.normal(size=(20, 3, 3))
+    a = random_euler("xyz", n=20, seed=44)
+    halves = (jnp.float16, jnp.bfloat16)
+    # One compiled program for both dtypes (the margin's Euler conversion is costly).
+    margins = fast_jit(lambda xs: [gimbal_lock_margin(x, "xyz") for x in xs])
+    margins = margins([jnp.asarray(a, half) for half in halves])
+    for half, m in zip(halves, margins, strict=True):
+        Jh = jnp.asarray(J, half)
+        J32 = np.asarray(Jh.astype(jnp.float32), np.float64)
+        sv = singular_values(Jh)
+        assert sv.dtype == half
+        eps = float(jnp.finfo(half).eps)
+        want = np.linalg.svd(J32, compute_uv=False)
+        assert_close(np.asarray(sv, np.float32), want, eps * np.max(want))
+        r = numerical_rank(Jh)
+        assert r.dtype == jnp.int32
+        assert np.array_equal(np.asarray(r), np.sum(want > 3 * eps * want[:, :1], -1))
+        ah = jnp.asarray(a, half)
+        assert m.dtype == half and m.shape == (20,)
+        mid = np.asarray(ah.astype(jnp.float32), np.float64)[:, 1]
+        assert_close(np.asarray(m, np.float32), np.sqrt(1 - np.abs(np.sin(mid))), 4 * eps)
+
+
 # --------------------------------------------------------------------------------------
 # SO(3) Jacobians
 # --------------------------------------------------------------------------------------
