@@ -5,6 +5,8 @@ Every check is batched over a whole grid in one jitted call per dtype, to keep t
 number of compilations small.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -393,7 +395,8 @@ def test_singular_values_derivative_at_ties():
 
     fwd, rev = derivatives(jnp.asarray(J), jnp.asarray(E))
     h = 1e-7
-    one_sided = (np.linalg.svd(J + h * E, compute_uv=False) - np.linalg.svd(J, compute_uv=False)) / h
+    sv = functools.partial(np.linalg.svd, compute_uv=False)
+    one_sided = (sv(J + h * E) - sv(J)) / h
     assert_close(one_sided[0], [0.5, 0.0, -0.5], 1e-6, "rx(0.3), e_0 e_1ᵀ one-sided")
     assert_close(fwd[0], [0.0, 0.0, 0.0], 1e-12, "rx(0.3), e_0 e_1ᵀ returned")
     assert_close(fwd, _group_mean(one_sided, labels), 1e-5, "jvp = group mean of one-sided")
@@ -404,7 +407,7 @@ def test_singular_values_derivative_at_ties():
     for M in (A, A.T):
         dM = rng.normal(size=M.shape)
         d = jax.jvp(singular_values, (jnp.asarray(M),), (jnp.asarray(dM),))[1]
-        fd = (np.linalg.svd(M + h * dM, compute_uv=False) - [2.0, 0.5, 0.5]) / h
+        fd = (sv(M + h * dM) - [2.0, 0.5, 0.5]) / h
         assert_close(d, _group_mean(fd, np.array([0, 1, 1])), 1e-5, f"shape {M.shape}")
 
 
