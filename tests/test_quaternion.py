@@ -10,6 +10,7 @@ from conftest import (
     assert_quat_canonical,
     assert_quat_close,
     assert_rotation_matrices,
+    fast_jit,
     random_quats,
     random_vectors,
     rounded,
@@ -390,6 +391,60 @@ def test_quat_mean_vs_scipy(dtype):
     # One rotation, repeated: its own mean.
     q = random_quats(1, 66)
     assert_quat_close(jaxrot.quat_mean(np.repeat(q, 5, 0)), q[0], 1e-12, "mean of copies")
+
+
+def test_quat_mean_derivatives_with_duplicates():
+    """Duplicated inputs (a repeated zero in the rest of the spectrum of M): jacrev =
+    jacfwd, both agree with central differences, and the Hessian is finite and agrees
+    with differences of the gradient; the same for distinct inputs and mixed signs."""
+    import jax
+
+    rng = np.random.default_rng(67)
+    q = random_quats(8, 68)
+    clouds = np.stack(
+        [np.stack([q[i], q[i], q[i]]) for i in range(4)]
+        + [np.stack([q[4], -q[4], q[4]])]
+        + [np.stack([q[i], q[i + 1], q[i + 2]]) for i in range(5, 6)]
+    )
+    C = rng.normal(size=4)
+    E = rng.normal(size=clouds.shape)
+    h = 1e-5
+
+    def f(x):
+        return jnp.dot(C, jaxrot.quat_mean(x))
+
+    @fast_jit
+    @jax.vmap
+    def check(x, e):
+        g = jax.grad(f)(x)
+        H = jax.hessian(f)(x)
+        fd = (f(x + h * e) - f(x - h * e)) / (2 * h)
+        gfd = (jax.grad(f)(x + h * e) - jax.grad(f)(x - h * e)) / (2 * h)
+        return jnp.sum(g * e) - jax.jvp(f, (x,), (e,))[1], jnp.sum(g * e) - fd, H, gfd
+
+    rev_fwd, err1, H, gfd = check(jnp.asarray(clouds), jnp.asarray(E))
+    err2 = np.einsum("bijkl,bkl->bij", np.asarray(H), E) - np.asarray(gfd)
+    assert np.max(np.abs(np.asarray(rev_fwd))) < 1e-12, "jacrev = jacfwd"
+    assert np.all(np.isfinite(np.asarray(H)))
+    assert np.max(np.abs(np.asarray(err1))) < 1e-8
+    assert np.max(np.abs(err2)) < 1e-6 * (1 + np.max(np.abs(np.asarray(H))))
+
+
+def test_quat_mean_half_precision():
+    """float16 and bfloat16 are computed in float32 and returned in the input dtype."""
+    qs = random_quats(40, 69).reshape(10, 4, 4)
+    w = np.random.default_rng(70).uniform(0.1, 2.0, (10, 4))
+    halves = (jnp.float16, jnp.bfloat16)
+    args = [(jnp.asarray(qs, h), jnp.asarray(w, h)) for h in halves]
+    args += [(q.astype(jnp.float32), v.astype(jnp.float32)) for q, v in args]
+    args += [(q, -v) for q, v in args[:2]]
+    # One compiled program for all the calls.
+    out = fast_jit(lambda xs: [jaxrot.quat_mean(q, v) for q, v in xs])(args)
+    for i, half in enumerate(halves):
+        got, want, bad = out[i], out[i + 2], out[i + 4]
+        assert got.dtype == half and got.shape == (10, 4) and want.dtype == jnp.float32
+        assert_quat_close(np.asarray(got, np.float32), np.asarray(want), float(jnp.finfo(half).eps))
+        assert bad.dtype == half and np.all(np.isnan(np.asarray(bad, np.float32)))
 
 
 @pytest.mark.parametrize("fn", [jaxrot.quat_to_matrix, jaxrot.quat_normalize])

@@ -686,9 +686,17 @@ def quat_mean(
     $q_i$ (double cover). With two equally weighted opposite rotations the mean is not
     unique and an arbitrary maximiser is returned.
 
+    The derivative is that of the top eigenvector $v$ (eigenvalue $\lambda$),
+    $dv = (\lambda I - M)^{+} dM\, v$, computed as a solve with
+    $\lambda I - M + v v^T$ (no eigenvectors differentiated), so first and second
+    derivatives are finite also where the rest of the spectrum repeats (duplicated
+    inputs, `jnp.stack([q, q])`). Where the top eigenvalue itself repeats (no unique
+    mean) the derivative is 0.
+
     **Arguments:**
 
-    - `q`: quaternions `(w, x, y, z)`, shape `(..., N, 4)`.
+    - `q`: quaternions `(w, x, y, z)`, shape `(..., N, 4)`; float16 and bfloat16 are
+      computed in float32 and returned in the input dtype.
     - `weights`: non-negative weights, shape `(..., N)`; defaults to equal weights.
       Negative weights, or weights that are all zero, give NaN.
 
@@ -701,7 +709,6 @@ def quat_mean(
         raise ValueError(
             f"quat_mean: argument `q` must have shape (..., N, 4), got {tuple(q.shape)}"
         )
-    q = _normalize(q)
     if weights is None:
         weights = jnp.ones(q.shape[:-1], q.dtype)
     else:
@@ -711,8 +718,12 @@ def quat_mean(
         check_shape("quat_mean", "weights", weights, (q.shape[-2],))
         check_broadcast("quat_mean", ("q", "weights"), q.shape[:-2], weights.shape[:-1])
         q, weights = common_float(q, weights)
+    dtype = q.dtype
+    # eigh has no half-precision kernel: float32 inside, the input dtype out.
+    q, weights = q.astype(compute_dtype(dtype)), weights.astype(compute_dtype(dtype))
+    q = _normalize(q)
     M = jnp.einsum("...n,...ni,...nj->...ij", weights, q, q)
     mean = _canonical(top_eigenvector(M))
     # Negative or all-zero weights define no mean: NaN rather than an arbitrary rotation.
     ok = jnp.all(weights >= 0, axis=-1) & (jnp.sum(weights, axis=-1) > 0)
-    return jnp.where(ok[..., None], mean, jnp.nan)
+    return jnp.where(ok[..., None], mean, jnp.nan).astype(dtype)
