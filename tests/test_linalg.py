@@ -238,8 +238,8 @@ def test_project_to_rotation_half_precision():
 
 def test_project_to_rotation_derivatives():
     """Forward and reverse mode agree with central differences, at rotations (all
-    singular values equal) and at generic matrices; Hessians are finite and agree with
-    differences of the gradient."""
+    singular values equal) and at generic matrices (second derivatives: in
+    tests/test_second_derivatives.py)."""
     import jax
 
     rng = np.random.default_rng(48)
@@ -255,15 +255,10 @@ def test_project_to_rotation_derivatives():
     @jax.vmap
     def check(M):
         g = jax.grad(f)(M)
-        jf = jax.jacfwd(f)(M)
-        H = jax.hessian(f)(M)
         h = 1e-5
         fd = (f(M + h * E) - f(M - h * E)) / (2 * h)
-        gfd = (jax.grad(f)(M + h * E) - jax.grad(f)(M - h * E)) / (2 * h)
-        return g, jf, jnp.sum(g * E) - fd, H, jnp.einsum("ijkl,kl->ij", H, E) - gfd
+        return jnp.sum(g * E) - jax.jvp(f, (M,), (E,))[1], jnp.sum(g * E) - fd
 
-    g, jf, err1, H, err2 = check(jnp.asarray(pts))
-    assert_close(g, jf, 1e-12, "jacrev = jacfwd")
-    assert np.all(np.isfinite(np64(H)))
-    assert np.max(np.abs(np64(err1))) < 1e-8
-    assert np.max(np.abs(np64(err2))) < 1e-7 * (1 + np.max(np.abs(np64(H))))
+    rev_fwd, err = check(jnp.asarray(pts))
+    assert np.max(np.abs(np64(rev_fwd))) < 1e-12, "jacrev = jacfwd"
+    assert np.max(np.abs(np64(err))) < 1e-8

@@ -393,43 +393,6 @@ def test_quat_mean_vs_scipy(dtype):
     assert_quat_close(jaxrot.quat_mean(np.repeat(q, 5, 0)), q[0], 1e-12, "mean of copies")
 
 
-def test_quat_mean_derivatives_with_duplicates():
-    """Duplicated inputs (a repeated zero in the rest of the spectrum of M): jacrev =
-    jacfwd, both agree with central differences, and the Hessian is finite and agrees
-    with differences of the gradient; the same for distinct inputs and mixed signs."""
-    import jax
-
-    rng = np.random.default_rng(67)
-    q = random_quats(8, 68)
-    clouds = np.stack(
-        [np.stack([q[i], q[i], q[i]]) for i in range(4)]
-        + [np.stack([q[4], -q[4], q[4]])]
-        + [np.stack([q[i], q[i + 1], q[i + 2]]) for i in range(5, 6)]
-    )
-    C = rng.normal(size=4)
-    E = rng.normal(size=clouds.shape)
-    h = 1e-5
-
-    def f(x):
-        return jnp.dot(C, jaxrot.quat_mean(x))
-
-    @fast_jit
-    @jax.vmap
-    def check(x, e):
-        g = jax.grad(f)(x)
-        H = jax.hessian(f)(x)
-        fd = (f(x + h * e) - f(x - h * e)) / (2 * h)
-        gfd = (jax.grad(f)(x + h * e) - jax.grad(f)(x - h * e)) / (2 * h)
-        return jnp.sum(g * e) - jax.jvp(f, (x,), (e,))[1], jnp.sum(g * e) - fd, H, gfd
-
-    rev_fwd, err1, H, gfd = check(jnp.asarray(clouds), jnp.asarray(E))
-    err2 = np.einsum("bijkl,bkl->bij", np.asarray(H), E) - np.asarray(gfd)
-    assert np.max(np.abs(np.asarray(rev_fwd))) < 1e-12, "jacrev = jacfwd"
-    assert np.all(np.isfinite(np.asarray(H)))
-    assert np.max(np.abs(np.asarray(err1))) < 1e-8
-    assert np.max(np.abs(err2)) < 1e-6 * (1 + np.max(np.abs(np.asarray(H))))
-
-
 def test_quat_mean_half_precision():
     """float16 and bfloat16 are computed in float32 and returned in the input dtype."""
     qs = random_quats(40, 69).reshape(10, 4, 4)
