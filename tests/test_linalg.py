@@ -262,3 +262,21 @@ def test_project_to_rotation_derivatives():
     rev_fwd, err = check(jnp.asarray(pts))
     assert np.max(np.abs(np64(rev_fwd))) < 1e-12, "jacrev = jacfwd"
     assert np.max(np.abs(np64(err))) < 1e-8
+
+
+def test_project_to_rotation_derivative_where_not_unique_is_zero():
+    """Where the result is NaN (no unique nearest rotation), the derivative is 0 in both
+    modes: no NaN leaks into a gradient taken through a `where` that discards it."""
+    import jax
+
+    C = np.arange(9.0).reshape(3, 3)
+    Ms = np.stack([np.zeros((3, 3)), np.diag([1.0, 1, -1]), np.outer([1, 2, 3], [0, 1, 0])])
+    Ms = jnp.asarray(Ms)
+
+    def f(M):
+        P = jaxrot.project_to_rotation(M)
+        return jnp.sum(jnp.where(jnp.isnan(P), 0.0, C * P))
+
+    g, gf = jax.jit(jax.vmap(lambda M: (jax.grad(f)(M), jax.jacfwd(f)(M))))(Ms)
+    assert np.array_equal(np64(g), np.zeros((3, 3, 3)))
+    assert np.array_equal(np64(gf), np.zeros((3, 3, 3)))

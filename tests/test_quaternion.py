@@ -393,6 +393,22 @@ def test_quat_mean_vs_scipy(dtype):
     assert_quat_close(jaxrot.quat_mean(np.repeat(q, 5, 0)), q[0], 1e-12, "mean of copies")
 
 
+def test_quat_mean_derivative_without_a_unique_mean_is_zero():
+    """Two equally weighted rotations half a turn apart (q . r = 0): the top eigenvalue of
+    M repeats, the mean is not unique, and the derivative is 0 (finite), in both modes."""
+    import jax
+
+    qs = jnp.asarray([[[1.0, 0, 0, 0], [0, 1, 0, 0]], [[0.6, 0.8, 0, 0], [0, 0, 0.6, 0.8]]])
+    C = jnp.asarray([1.0, -2.0, 0.5, 3.0])
+
+    def f(q):
+        return jnp.dot(C, jaxrot.quat_mean(q))
+
+    g, gf = jax.jit(jax.vmap(lambda q: (jax.grad(f)(q), jax.jacfwd(f)(q))))(qs)
+    assert np.array_equal(np.asarray(g), np.zeros(qs.shape))
+    assert np.array_equal(np.asarray(gf), np.zeros(qs.shape))
+
+
 def test_quat_mean_half_precision():
     """float16 and bfloat16 are computed in float32 and returned in the input dtype."""
     qs = random_quats(40, 69).reshape(10, 4, 4)

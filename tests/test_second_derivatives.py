@@ -105,12 +105,17 @@ def test_hessians_finite_at_special_points_and_match_differences():
         args[name] = (jnp.asarray(x), jnp.asarray(rng.normal(size=x.shape)))
     run = fast_jit(lambda args: {n: _check(FUNCTIONS[n][0], *a) for n, a in args.items()})
     out = jax.device_get(run(args))
+    failures = []
     for name, (hess, fd) in out.items():
         _, special, _, smooth = FUNCTIONS[name]
         bad = ~np.all(np.isfinite(hess.reshape(len(hess), -1)), -1)
-        assert not bad.any(), f"{name}: non-finite Hessian at {args[name][0][bad]}"
+        if bad.any():
+            failures.append(f"{name}: non-finite Hessian at {np.asarray(args[name][0])[bad]}")
+            continue
         got = np.einsum("b...ij,bj->b...i", hess, np.asarray(args[name][1]))
         smooth = len(special) if smooth is None else smooth
         rows = np.r_[:smooth, len(special) : len(hess)]
         err = np.max(np.abs(got - fd)[rows])
-        assert err < 1e-6 * (1 + np.max(np.abs(hess[rows]))), (name, err)
+        if not err < 1e-6 * (1 + np.max(np.abs(hess[rows]))):
+            failures.append(f"{name}: Hessian vs differences of the gradient: {err:.3g}")
+    assert not failures, "\n".join(failures)
