@@ -14,6 +14,7 @@ from .helpers import (
     assert_quat_canonical,
     assert_quat_close,
     assert_rotation_matrices,
+    fast_jit,
     random_quats,
     random_vectors,
     rounded,
@@ -391,6 +392,39 @@ def test_quat_mean_vs_scipy(dtype):
     # One rotation, repeated: its own mean.
     q = random_quats(1, 66)
     assert_quat_close(jaxrot.quat_mean(np.repeat(q, 5, 0)), q[0], 1e-12, "mean of copies")
+
+
+def test_quat_mean_derivative_without_a_unique_mean_is_zero():
+    """Two equally weighted rotations half a turn apart (q . r = 0): the top eigenvalue of
+    M repeats, the mean is not unique, and the derivative is 0 (finite), in both modes."""
+    import jax
+
+    qs = jnp.asarray([[[1.0, 0, 0, 0], [0, 1, 0, 0]], [[0.6, 0.8, 0, 0], [0, 0, 0.6, 0.8]]])
+    C = jnp.asarray([1.0, -2.0, 0.5, 3.0])
+
+    def f(q):
+        return jnp.dot(C, jaxrot.quat_mean(q))
+
+    g, gf = jax.jit(jax.vmap(lambda q: (jax.grad(f)(q), jax.jacfwd(f)(q))))(qs)
+    assert np.array_equal(np.asarray(g), np.zeros(qs.shape))
+    assert np.array_equal(np.asarray(gf), np.zeros(qs.shape))
+
+
+def test_quat_mean_half_precision():
+    """float16 and bfloat16 are computed in float32 and returned in the input dtype."""
+    qs = random_quats(40, 69).reshape(10, 4, 4)
+    w = np.random.default_rng(70).uniform(0.1, 2.0, (10, 4))
+    halves = (jnp.float16, jnp.bfloat16)
+    args = [(jnp.asarray(qs, h), jnp.asarray(w, h)) for h in halves]
+    args += [(q.astype(jnp.float32), v.astype(jnp.float32)) for q, v in args]
+    args += [(q, -v) for q, v in args[:2]]
+    # One compiled program for all the calls.
+    out = fast_jit(lambda xs: [jaxrot.quat_mean(q, v) for q, v in xs])(args)
+    for i, half in enumerate(halves):
+        got, want, bad = out[i], out[i + 2], out[i + 4]
+        assert got.dtype == half and got.shape == (10, 4) and want.dtype == jnp.float32
+        assert_quat_close(np.asarray(got, np.float32), np.asarray(want), float(jnp.finfo(half).eps))
+        assert bad.dtype == half and np.all(np.isnan(np.asarray(bad, np.float32)))
 
 
 @pytest.mark.parametrize("fn", [jaxrot.quat_to_matrix, jaxrot.quat_normalize])
