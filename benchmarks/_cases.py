@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from _timing import block
 
 # --------------------------------------------------------------------------------------
 # Inputs (NumPy, float64 then cast; the same seed in every process)
@@ -90,7 +91,6 @@ def make_inputs(op: str, n: int) -> dict[str, tuple[np.ndarray, ...]]:
 
 def to_device(arrays):
     import jax.numpy as jnp
-    from _timing import block
 
     return tuple(block(jnp.asarray(a)) for a in arrays)
 

@@ -81,10 +81,13 @@ def compiled_text(fn, args):
 
 
 def _body(text):
-    """The optimised module without its name line and without instruction names and
-    metadata, so that two compilations of the same computation compare equal."""
-    text = re.sub(r"^HloModule \S+", "HloModule", text, flags=re.M)
-    text = re.sub(r", metadata=\{[^}]*\}", "", text)
+    """The computations of an optimised module without instruction names, metadata and
+    the tables of source locations, so that two compilations of one computation compare
+    equal."""
+    lines = [x for x in text.splitlines() if re.match(r"\s*(ROOT )?%|ENTRY|\}", x)]
+    text = re.sub(r", (metadata|stack_frame_id)=(\{[^}]*\}|\d+)", "", "\n".join(lines))
+    # Parameter names in the signatures (they come from Python's argument names).
+    text = re.sub(r"([(,] ?)[\w.]+: ", r"\1p: ", text)
     names = {}
 
     def rename(m):
