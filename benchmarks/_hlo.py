@@ -97,12 +97,13 @@ def _body(text):
 
 
 def compare(fn_a, fn_b, args):
-    """Kernels and MB written by both sides, and whether their optimised HLO is the same
-    up to instruction names."""
+    """Kernels, MB written and transposes (inside fusions too) of both sides, and whether
+    their optimised HLO is the same up to instruction names."""
     ta, tb = compiled_text(fn_a, args), compiled_text(fn_b, args)
     (ka, ma), (kb, mb) = hlo_traffic(ta), hlo_traffic(tb)
     return {
         "kernels": [ka, kb],
         "mb_written": [ma, mb],
+        "transposes": [len(re.findall(r" transpose\(", t)) for t in (ta, tb)],
         "same_hlo": _body(ta) == _body(tb),
     }

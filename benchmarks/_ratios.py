@@ -35,6 +35,7 @@ def bench_vmap(ops, sizes, repeats, min_time):
                 "batched": t["b"],
                 "ratio": t["ratio"],
                 "kernels": hlo["kernels"],
+                "transposes": hlo["transposes"],
                 "same_hlo": hlo["same_hlo"],
                 "max_abs_diff": diff,
             }
@@ -43,7 +44,9 @@ def bench_vmap(ops, sizes, repeats, min_time):
             print(
                 f"  {op:22s} N={n:<8d} vmap/batched {r['median']:.2f} "
                 f"({r['min']:.2f}-{r['max']:.2f}), kernels {hlo['kernels'][0]} vs "
-                f"{hlo['kernels'][1]}, same HLO: {hlo['same_hlo']}, max |diff| {diff:.1e}",
+                f"{hlo['kernels'][1]}, transposes {hlo['transposes'][0]} vs "
+                f"{hlo['transposes'][1]}, "
+                f"same HLO: {hlo['same_hlo']}, max |diff| {diff:.1e}",
                 flush=True,
             )
     return rows

@@ -109,13 +109,15 @@ def markdown_vmap(result):
         "turns (A B, B A, ...); each run the mean of back-to-back calls lasting at least "
         f"{result['min_time']} s. Ratio: median (min-max) over the pairs of runs.",
         "",
-        "| op | N | vmap | batched | vmap / batched | kernels (vmap, batched) | same HLO |",
-        "|---|---:|---:|---:|---:|---:|---|",
+        "| op | N | vmap | batched | vmap / batched | kernels (vmap, batched) "
+        "| transposes (vmap, batched) | same HLO |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         lines.append(
             f"| `{r['op']}` | {r['n']:,} | {fmt_t(r['vmap'])} | {fmt_t(r['batched'])} | "
             f"{_spread(r['ratio'])} | {r['kernels'][0]}, {r['kernels'][1]} | "
+            f"{r['transposes'][0]}, {r['transposes'][1]} | "
             f"{'yes' if r['same_hlo'] else 'no'} |"
         )
     lines.append("")
