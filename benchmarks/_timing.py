@@ -21,12 +21,16 @@ def block(x):
     return jax.block_until_ready(x)
 
 
-def _inner_count(fn, args, min_time):
-    """Back-to-back calls per timed run, so that a run lasts about `min_time` seconds."""
-    t0 = time.perf_counter()
-    block(fn(*args))
-    once = max(time.perf_counter() - t0, 1e-7)
-    return int(min(max(1, min_time / once), 10_000))
+def _inner_count(fn, args, min_time, tries=1):
+    """Back-to-back calls per timed run, so that a run lasts about `min_time` seconds; from
+    the fastest of `tries` calls, so that one call slowed by another process does not leave
+    every run a single call."""
+    once = float("inf")
+    for _ in range(tries):
+        t0 = time.perf_counter()
+        block(fn(*args))
+        once = min(once, time.perf_counter() - t0)
+    return int(min(max(1, min_time / max(once, 1e-7)), 10_000))
 
 
 def _run(fn, args, inner):
@@ -54,11 +58,12 @@ def alternate(fn_a, args_a, fn_b, args_b, repeats, min_time):
     ratios a/b of each pair, so that a slow phase of a shared machine falls on both sides.
 
     Each side gets one warm-up call and the same number of back-to-back calls per run
-    (fixed from the faster side's first call), so the two means cover comparable spans.
+    (fixed from the fastest of five calls of the faster side), so the two means cover
+    comparable spans.
     """
     block(fn_a(*args_a))
     block(fn_b(*args_b))
-    inner = max(_inner_count(fn_a, args_a, min_time), _inner_count(fn_b, args_b, min_time))
+    inner = max(_inner_count(f, x, min_time, tries=5) for f, x in ((fn_a, args_a), (fn_b, args_b)))
     ta, tb = [], []
     for i in range(repeats):
         if i % 2 == 0:
