@@ -2,17 +2,20 @@
 
 Usage:
 
-    python benchmarks/run.py                      # full run (about 5 minutes on 2 cores)
+    python benchmarks/run.py                      # full run (see below for the time)
     python benchmarks/run.py --quick              # smoke test (seconds)
     python benchmarks/run.py --json benchmarks/results.json --plot benchmarks/plot.png \\
         --markdown benchmarks/table.md --update-results benchmarks/RESULTS.md
-    python benchmarks/run.py --parts vmap --repeats 15 --update-results benchmarks/RESULTS.md
+    python benchmarks/run.py --parts vmap,startup --repeats 15 --min-time 0.05 \\
+        --update-results benchmarks/RESULTS.md
 
 `--parts` picks what runs: `ops` (the op table below), `fit` (fitting), `primitives`
 (XLA:CPU's cost per element of a few primitives), `hlo` (kernels and bytes of each op's
 optimised HLO), `vmap` (`jax.vmap(f)` against `f` on the batched array) and `startup`
 (`import jaxrot` and `jaxrot --help` against `import jax`); `--update-results` rewrites
-the section of each part that ran between its markers in RESULTS.md.
+the section of each part that ran between its markers in RESULTS.md. The op table took
+about 5 minutes on 2 idle cores (2026-12-13); `vmap` and `startup` with 15 repeats took
+8 minutes together at a load average of 11 on 2 cores (2026-12-19).
 
 Modules: `_cases.py` (inputs, ops, peers, the streaming baseline), `_timing.py` (the
 timing loop and the alternation of two sides), `_ops.py` (the op table, SciPy's JAX
@@ -44,8 +47,9 @@ Ratios: `jaxrot/stream`, `jaxrot/peer` (against the fastest peer), `grad/fwd`
 time) and `compile` (wall time of the first call of a freshly jitted op: trace, lower,
 compile and one run, at the smallest N).
 
-Ratio rows (`vmap`, `startup`): both sides are timed in the same process, in turns
-(A B, B A, A B, ...), and the ratio of each pair is kept; the tables give its median and
+Ratio rows (`vmap`, `startup`): the two sides are timed by one process, in turns
+(A B, B A, A B, ...; for `startup` each run a fresh subprocess), and the ratio of each
+pair is kept; the tables give its median and
 its range, so that a slow phase of a shared machine shows as spread, not as a ratio.
 
 Allocator: a fresh output of a few tens of MB is above glibc's mmap threshold, so every
