@@ -7,12 +7,16 @@ has its own lane, `tests/test_float32_lane.py`.
 """
 
 import functools
+import inspect
+import re
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import jaxtyping  # noqa: E402
 import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 # --------------------------------------------------------------------------------------
@@ -287,3 +291,36 @@ def _fast_compile_options():
 # Tests compile many small programs that each run once: see `_fast_compile_options`.
 FAST_COMPILE = _fast_compile_options()
 fast_jit = functools.partial(jax.jit, compiler_options=FAST_COMPILE)
+
+
+# --------------------------------------------------------------------------------------
+# The jaxtyping import hook
+# --------------------------------------------------------------------------------------
+
+
+def without_hook(fn):
+    """`fn` as users call it without the jaxtyping import hook.
+
+    The suite runs under `--jaxtyping-packages=jaxrot,beartype.beartype`, which wraps
+    every jaxrot function in a type check; `inspect.unwrap` gives the function that the
+    wrapper calls, whose own checks are what users get without the hook."""
+    return inspect.unwrap(fn)
+
+
+def raise_type_error(fn, name: str, arg: str, *args, **kwargs) -> str:
+    """Check that `fn(*args, **kwargs)` raises a `TypeError` about argument `arg`, with and
+    without the hook, and return the message of our own check (without the hook).
+
+    Under the hook a Python type that the annotation excludes (`None` for an array, a
+    string for a flag) is rejected first by jaxtyping/beartype: a `TypeCheckError`, a
+    `TypeError` too, which names the function `name` and the parameter `arg`."""
+    with pytest.raises(TypeError) as info:
+        fn(*args, **kwargs)
+    if isinstance(info.value, jaxtyping.TypeCheckError):
+        msg = str(info.value)
+        assert re.search(rf"\.{re.escape(name)}\.\n", msg), msg
+        assert f"parameter '{arg}'" in msg, msg
+    with pytest.raises(TypeError) as info:
+        without_hook(fn)(*args, **kwargs)
+    assert not isinstance(info.value, jaxtyping.TypeCheckError), "the hook is still on"
+    return str(info.value)

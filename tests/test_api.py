@@ -10,6 +10,7 @@ import pathlib
 import re
 import types
 
+import jaxtyping
 import pytest
 
 import jaxrot
@@ -83,16 +84,57 @@ def test_options_are_keyword_only(name):
             assert p.kind == p.KEYWORD_ONLY, f"{name}: option `{p.name}` must be keyword-only"
 
 
+# The input annotations of the array arguments (see docs/api.md): the container type only,
+# so that our own dtype and shape checks give the error (fitting keeps jaxtyping shapes).
+ARRAY_INPUTS = {"RealArrayLike", "RealArrayLike | None", "ComplexArrayLike"}
+STRING_OPTIONS = {"seq", "frame", "loss"}
+
+
 @pytest.mark.parametrize("name", FUNCTIONS)
 def test_jaxtyping_annotations(name):
-    sig = inspect.signature(getattr(jaxrot, name))
+    """Array arguments are `RealArrayLike` (or jaxtyping), flags `Flag`, tolerances
+    `Tolerance`; returns are jaxtyping types with their shapes. The suite runs under the
+    jaxtyping import hook (`test_import_hook_is_active`), so these are all checked."""
+    fn = getattr(jaxrot, name)
+    sig = inspect.signature(fn)
     for p in sig.parameters.values():
-        if p.kind == p.KEYWORD_ONLY or p.name in POSITIONAL_OPTIONS | NON_ARRAY_PARAMETERS:
-            continue
         ann = p.annotation if isinstance(p.annotation, str) else repr(p.annotation)
         assert p.annotation is not p.empty, f"{name}: `{p.name}` has no annotation"
-        assert JAXTYPING.search(ann), f"{name}: `{p.name}: {ann}` is not a jaxtyping annotation"
-    assert sig.return_annotation is not sig.empty, f"{name}: no return annotation"
+        if p.name in NON_ARRAY_PARAMETERS:
+            continue
+        if isinstance(p.default, bool):
+            if not fn.__module__.startswith("jaxrot._fitting"):
+                assert ann == "Flag", f"{name}: flag `{p.name}: {ann}` is not `Flag`"
+        elif p.name in ("atol", "rtol"):
+            if not fn.__module__.startswith("jaxrot._fitting"):
+                assert ann == "Tolerance", f"{name}: `{p.name}: {ann}` is not `Tolerance`"
+        elif p.name in STRING_OPTIONS:
+            assert "str" in ann, f"{name}: `{p.name}: {ann}`"
+        elif p.kind != p.KEYWORD_ONLY and p.name not in POSITIONAL_OPTIONS - {"u", "weights"}:
+            assert ann in ARRAY_INPUTS or JAXTYPING.search(ann), (
+                f"{name}: `{p.name}: {ann}` is neither an array input alias nor jaxtyping"
+            )
+    ret = sig.return_annotation
+    assert ret is not sig.empty, f"{name}: no return annotation"
+    ret = ret if isinstance(ret, str) else repr(ret)
+    assert JAXTYPING.search(ret) or ret in RETURN_CLASSES, f"{name}: returns `{ret}`"
+
+
+# Returns that are not arrays: result classes and other libraries' objects.
+RETURN_CLASSES = {"EulerIdentification", "Rotation", "jaxlie.SO3", "FitResult"}
+
+
+def test_import_hook_is_active():
+    """The suite runs every jaxrot function through jaxtyping + beartype (pyproject's
+    `--jaxtyping-packages`): a string angle is rejected by the annotation check, before
+    our own conversion, and the public functions are wrapped."""
+    with pytest.raises(jaxtyping.TypeCheckError, match=r"parameter 'angle'"):
+        jaxrot.rx("a")
+    for n in FUNCTIONS:
+        fn = getattr(jaxrot, n)
+        assert inspect.unwrap(fn) is not fn, f"{n} is not wrapped by the import hook"
+    # A return annotation is checked too: a wrong trailing shape would fail here.
+    assert jaxrot.quat_to_matrix([1, 0, 0, 0]).shape == (3, 3)
 
 
 def test_api_reference_lists_everything():

@@ -25,9 +25,9 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float, Int
+from jaxtyping import Array, Float, Int
 
-from .._numerics._checks import check_tolerance, float_input
+from .._numerics._checks import RealArrayLike, Tolerance, check_tolerance, float_input
 from .._numerics._safe import half_cot_term, one_minus_cos_over_sq, theta_minus_sin_over_cube
 from .._representations._axis_angle import rotvec_to_matrix
 from .._representations._euler import euler_to_matrix, parse_seq
@@ -89,9 +89,7 @@ def _rate_matrix(to_matrix: Callable, x, frame: str):
 # --------------------------------------------------------------------------------------
 
 
-def euler_jacobian(
-    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz"
-) -> Float[Array, "*batch 9 3"]:
+def euler_jacobian(angles: RealArrayLike, seq: str = "xyz") -> Float[Array, "*batch 9 3"]:
     r"""Jacobian of the rotation matrix with respect to the Euler angles, by autodiff.
 
     $$J = \frac{\partial\, \mathrm{vec}(R)}{\partial \theta}, \qquad
@@ -117,7 +115,7 @@ def euler_jacobian(
 
 
 def euler_rate_matrix(
-    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz", *, frame: str = "space"
+    angles: RealArrayLike, seq: str = "xyz", *, frame: str = "space"
 ) -> Float[Array, "*batch 3 3"]:
     r"""The matrix E mapping Euler-angle rates to angular velocity, ω = E θ̇, by autodiff.
 
@@ -150,9 +148,7 @@ def euler_rate_matrix(
     return _rate_matrix(lambda a: euler_to_matrix(a, seq), angles, frame)
 
 
-def gimbal_lock_margin(
-    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz"
-) -> Float[Array, "*batch"]:
+def gimbal_lock_margin(angles: RealArrayLike, seq: str = "xyz") -> Float[Array, "*batch"]:
     r"""Distance from gimbal lock: the smallest singular value of the rate matrix E.
 
     In closed form (θ₂ the middle angle),
@@ -190,7 +186,7 @@ def gimbal_lock_margin(
 # --------------------------------------------------------------------------------------
 
 
-def quat_jacobian(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 9 4"]:
+def quat_jacobian(q: RealArrayLike) -> Float[Array, "*batch 9 4"]:
     r"""Jacobian of `quat_to_matrix` with respect to the quaternion, by autodiff.
 
     $$J_{3i + j,\, k} = \frac{\partial R_{ij}}{\partial q_k},\qquad
@@ -212,9 +208,7 @@ def quat_jacobian(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 9 4"]
     return _flat_jacobian(quat_to_matrix, q)
 
 
-def quat_rate_matrix(
-    q: Float[ArrayLike, "*batch 4"], *, frame: str = "space"
-) -> Float[Array, "*batch 3 4"]:
+def quat_rate_matrix(q: RealArrayLike, *, frame: str = "space") -> Float[Array, "*batch 3 4"]:
     r"""The quaternion's tangent Jacobian G with ω = G q̇, by autodiff of `quat_to_matrix`.
 
     Column k is vee(∂R/∂q_k Rᵀ) (space) or vee(Rᵀ ∂R/∂q_k) (body). For a unit
@@ -241,7 +235,7 @@ def quat_rate_matrix(
     return _rate_matrix(quat_to_matrix, q, frame)
 
 
-def rotvec_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 9 3"]:
+def rotvec_jacobian(v: RealArrayLike) -> Float[Array, "*batch 9 3"]:
     r"""Jacobian of `rotvec_to_matrix` (the exponential map) with respect to v, by autodiff.
 
     $$J_{3i + j,\, k} = \frac{\partial\, \exp(\hat v)_{ij}}{\partial v_k}.$$
@@ -261,9 +255,7 @@ def rotvec_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 9 3
     return _flat_jacobian(rotvec_to_matrix, v)
 
 
-def rotvec_rate_matrix(
-    v: Float[ArrayLike, "*batch 3"], *, frame: str = "space"
-) -> Float[Array, "*batch 3 3"]:
+def rotvec_rate_matrix(v: RealArrayLike, *, frame: str = "space") -> Float[Array, "*batch 3 3"]:
     r"""The rotation vector's rate matrix, ω = E v̇, by autodiff of `rotvec_to_matrix`.
 
     Mathematically E_space = J_l(v) = `so3_left_jacobian(v)` and
@@ -297,7 +289,7 @@ def _check_matrix(fn: str, J):
     return J
 
 
-def singular_values(J: Float[ArrayLike, "*batch m n"]) -> Float[Array, "*batch k"]:
+def singular_values(J: RealArrayLike) -> Float[Array, "*batch k"]:
     r"""Singular values of a (batch of) matrices, in descending order.
 
     $$J = U \operatorname{diag}(\sigma_1, \dots, \sigma_k) V^T, \qquad
@@ -316,9 +308,7 @@ def singular_values(J: Float[ArrayLike, "*batch m n"]) -> Float[Array, "*batch k
     return jnp.linalg.svd(J, compute_uv=False)
 
 
-def numerical_rank(
-    J: Float[ArrayLike, "*batch m n"], *, rtol: float | None = None
-) -> Int[Array, "*batch"]:
+def numerical_rank(J: RealArrayLike, *, rtol: Tolerance = None) -> Int[Array, "*batch"]:
     r"""Numerical rank: the number of singular values above rtol · σ_max.
 
     $$\operatorname{rank}(J) = \#\{i : \sigma_i > \mathrm{rtol}\cdot\sigma_1\}.$$
@@ -362,7 +352,7 @@ def _so3_parts(fn: str, v):
     return S, S @ S, theta2, eye
 
 
-def so3_left_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+def so3_left_jacobian(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""Left Jacobian of SO(3), J_l(v), in closed form.
 
     $$J_l(v) = I + \frac{1 - \cos\theta}{\theta^2} S_v
@@ -386,7 +376,7 @@ def so3_left_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3
     return eye + one_minus_cos_over_sq(theta2) * S + theta_minus_sin_over_cube(theta2) * S2
 
 
-def so3_right_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+def so3_right_jacobian(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""Right Jacobian of SO(3), J_r(v) = J_l(−v) = J_l(v)ᵀ, in closed form.
 
     $$J_r(v) = I - \frac{1 - \cos\theta}{\theta^2} S_v
@@ -407,7 +397,7 @@ def so3_right_jacobian(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 
     return eye - one_minus_cos_over_sq(theta2) * S + theta_minus_sin_over_cube(theta2) * S2
 
 
-def so3_left_jacobian_inv(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+def so3_left_jacobian_inv(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""Inverse of the left Jacobian of SO(3), in closed form.
 
     $$J_l^{-1}(v) = I - \tfrac12 S_v
@@ -431,7 +421,7 @@ def so3_left_jacobian_inv(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*bat
     return eye - 0.5 * S + half_cot_term(theta2) * S2
 
 
-def so3_right_jacobian_inv(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+def so3_right_jacobian_inv(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""Inverse of the right Jacobian of SO(3), J_r⁻¹(v) = J_l⁻¹(−v), in closed form.
 
     $$J_r^{-1}(v) = I + \tfrac12 S_v

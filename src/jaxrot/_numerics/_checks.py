@@ -9,6 +9,31 @@ import numbers
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import ArrayLike, Real, Shaped
+
+# --------------------------------------------------------------------------------------
+# Annotations of what the public functions take
+# --------------------------------------------------------------------------------------
+
+#: An array-like of real numbers: a JAX or NumPy array, a NumPy scalar, a Python number,
+#: or a (nested) list or tuple of numbers. The annotation checks only this container type
+#: (under `jaxtyping.install_import_hook(..., "beartype.beartype")`); the dtype and the
+#: shape, stated in each docstring, are checked by the function itself (`float_input`,
+#: `check_shape`), whose `ValueError`/`TypeError` names the function, the argument, the
+#: expected and the received shape. Floats keep their dtype; ints and bools promote.
+RealArrayLike = Shaped[ArrayLike, "..."] | list | tuple
+
+#: An array-like of complex or real numbers (real `a` is read as `a + 0i`); the same
+#: container check as `RealArrayLike`.
+ComplexArrayLike = Shaped[ArrayLike, "..."] | list | tuple
+
+#: A boolean option: `True`/`False` or a NumPy bool (`check_flag` checks it again, with a
+#: message naming the function, so the guarantee holds without the hook too).
+Flag = bool | np.bool_
+
+#: A tolerance option: a real scalar (Python, NumPy or JAX, traced too) or `None` for the
+#: function's default; `check_tolerance` rejects negative, NaN and infinite values.
+Tolerance = Real[ArrayLike, ""] | None
 
 # --------------------------------------------------------------------------------------
 # Input handling

@@ -5,9 +5,16 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, Float
 
-from .._numerics._checks import check_broadcast, check_flag, common_float, float_input
+from .._numerics._checks import (
+    Flag,
+    RealArrayLike,
+    check_broadcast,
+    check_flag,
+    common_float,
+    float_input,
+)
 from .._numerics._safe import (
     guarded,
     half_angle_terms_wide,
@@ -32,7 +39,7 @@ from ._quaternion import (
 _IDENTITY_AXIS = (1.0, 0.0, 0.0)
 
 
-def _unit_axis_and_angle(fn: str, axis, angle, degrees: bool):
+def _unit_axis_and_angle(fn: str, axis, angle, degrees):
     """Checked, promoted inputs: the axis normalised (zero, inf and NaN give NaN), the angle
     in radians, both in the compute dtype; and the dtype of the result."""
     degrees = check_flag(fn, "degrees", degrees)
@@ -65,10 +72,10 @@ def _rodrigues(c, s, one_minus_c, r):
 
 
 def axis_angle_to_matrix(
-    axis: Float[ArrayLike, "*batch 3"],
-    angle: Float[ArrayLike, "*batch"],
+    axis: RealArrayLike,
+    angle: RealArrayLike,
     *,
-    degrees: bool = False,
+    degrees: Flag = False,
 ) -> Float[Array, "*batch 3 3"]:
     r"""The rotation by `angle` about `axis` (Rodrigues' formula, as in the notes).
 
@@ -101,10 +108,10 @@ def axis_angle_to_matrix(
 
 
 def axis_angle_to_quat(
-    axis: Float[ArrayLike, "*batch 3"],
-    angle: Float[ArrayLike, "*batch"],
+    axis: RealArrayLike,
+    angle: RealArrayLike,
     *,
-    degrees: bool = False,
+    degrees: Flag = False,
 ) -> Float[Array, "*batch 4"]:
     r"""The canonical quaternion `(w, x, y, z)` of a rotation by `angle` about `axis`.
 
@@ -135,7 +142,7 @@ def axis_angle_to_quat(
 
 
 def quat_to_axis_angle(
-    q: Float[ArrayLike, "*batch 4"], *, degrees: bool = False
+    q: RealArrayLike, *, degrees: Flag = False
 ) -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch"]]:
     r"""The axis and angle of quaternions `(w, x, y, z)`, with the angle in $[0, \pi]$.
 
@@ -191,7 +198,7 @@ def _quat_to_axis_angle(q, dtype, degrees):
 
 
 def matrix_to_axis_angle(
-    R: Float[ArrayLike, "*batch 3 3"], *, degrees: bool = False
+    R: RealArrayLike, *, degrees: Flag = False
 ) -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch"]]:
     r"""The axis and angle of rotation matrices, with the angle in $[0, \pi]$.
 
@@ -215,7 +222,7 @@ def matrix_to_axis_angle(
     return _quat_to_axis_angle(matrix_to_quat(R.astype(compute_dtype(R.dtype))), R.dtype, degrees)
 
 
-def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+def rotvec_to_matrix(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""The exponential map: the rotation by $|v|$ about $v / |v|$.
 
     $$\exp(S_v) = I + \frac{\sin\theta}{\theta} S_v + \frac{1 - \cos\theta}{\theta^2} S_v^2,
@@ -244,7 +251,7 @@ def rotvec_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 
     return matrix_from_quat_parts(w, k * x, k * y, k * z, 2.0).astype(v.dtype)
 
 
-def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
+def rotvec_to_quat(v: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The canonical quaternion `(w, x, y, z)` of rotation vectors (exp on $S^3$).
 
     $$q = \Big(\cos\tfrac\theta2,\ \frac{\sin(\theta/2)}{\theta}\, v\Big), \qquad \theta = |v|,$$
@@ -265,7 +272,7 @@ def rotvec_to_quat(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
     return _canonical(_exp_unit(v)).astype(v.dtype)
 
 
-def quat_to_rotvec(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
+def quat_to_rotvec(q: RealArrayLike) -> Float[Array, "*batch 3"]:
     r"""The rotation vector (log map) of quaternions `(w, x, y, z)`, with $|v| \in [0, \pi]$.
 
     With $q$ normalised and canonicalised ($w \ge 0$):
@@ -294,7 +301,7 @@ def quat_to_rotvec(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
     return _log_unit(q, dtype).astype(dtype)
 
 
-def matrix_to_rotvec(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
+def matrix_to_rotvec(R: RealArrayLike) -> Float[Array, "*batch 3"]:
     r"""The rotation vector (log map) of rotation matrices, with $|v| \in [0, \pi]$.
 
     `rotvec_to_matrix(matrix_to_rotvec(R)) == R`; at a half-turn (a rounded one included,

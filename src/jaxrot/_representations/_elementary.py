@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, Float
 
-from .._numerics._checks import check_flag, float_input
+from .._numerics._checks import Flag, RealArrayLike, check_flag, float_input
 from .._numerics._trig import sincos
 
 
@@ -32,7 +32,7 @@ def axis_rotation_entries(axis: int, c, s) -> list:
     return rows
 
 
-def _elementary(fn: str, axis: int, angle, degrees: bool):
+def _elementary(fn: str, axis: int, angle, degrees):
     degrees = check_flag(fn, "degrees", degrees)
     angle = float_input(fn, "angle", angle)
     if degrees:
@@ -41,7 +41,7 @@ def _elementary(fn: str, axis: int, angle, degrees: bool):
     return axis_rotation(axis, c, s)
 
 
-def rx(angle: Float[ArrayLike, "*batch"], *, degrees: bool = False) -> Float[Array, "*batch 3 3"]:
+def rx(angle: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
     r"""The elementary rotation $R_1(\omega)$ about the x axis (active, counter-clockwise).
 
     $$R_1(\omega) = \begin{bmatrix} 1 & 0 & 0 \\ 0 & c_\omega & -s_\omega \\
@@ -60,7 +60,7 @@ def rx(angle: Float[ArrayLike, "*batch"], *, degrees: bool = False) -> Float[Arr
     return _elementary("rx", 0, angle, degrees)
 
 
-def ry(angle: Float[ArrayLike, "*batch"], *, degrees: bool = False) -> Float[Array, "*batch 3 3"]:
+def ry(angle: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
     r"""The elementary rotation $R_2(\varphi)$ about the y axis (active, counter-clockwise).
 
     $$R_2(\varphi) = \begin{bmatrix} c_\varphi & 0 & s_\varphi \\ 0 & 1 & 0 \\
@@ -81,7 +81,7 @@ def ry(angle: Float[ArrayLike, "*batch"], *, degrees: bool = False) -> Float[Arr
     return _elementary("ry", 1, angle, degrees)
 
 
-def rz(angle: Float[ArrayLike, "*batch"], *, degrees: bool = False) -> Float[Array, "*batch 3 3"]:
+def rz(angle: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
     r"""The elementary rotation $R_3(\kappa)$ about the z axis (active, counter-clockwise).
 
     $$R_3(\kappa) = \begin{bmatrix} c_\kappa & -s_\kappa & 0 \\ s_\kappa & c_\kappa & 0 \\

@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Bool, Float
+from jaxtyping import Array, Bool, Float
 
-from .._numerics._checks import check_flag, check_tolerance, float_input
+from .._numerics._checks import (
+    Flag,
+    RealArrayLike,
+    Tolerance,
+    check_flag,
+    check_tolerance,
+    float_input,
+)
 from .._numerics._safe import masked_atan2, safe_atan2, safe_sqrt, wrap_angle
 from .._numerics._tolerances import default_atol, eps
 from .._numerics._trig import cos, sin, sincos
@@ -31,7 +38,7 @@ def parse_seq(fn: str, seq) -> tuple[tuple[int, int, int], bool]:
     return tuple("xyz".index(ch) for ch in seq.lower()), seq.isupper()
 
 
-def _angles(fn: str, angles, degrees: bool):
+def _angles(fn: str, angles, degrees):
     degrees = check_flag(fn, "degrees", degrees)
     angles = float_input(fn, "angles", angles, (3,))
     return jnp.deg2rad(angles) if degrees else angles
@@ -66,7 +73,7 @@ def _entries_product(A: list, B: list) -> list:
 
 
 def euler_to_matrix(
-    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz", *, degrees: bool = False
+    angles: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
 ) -> Float[Array, "*batch 3 3"]:
     r"""The rotation matrix of Euler angles, in any of the 24 conventions.
 
@@ -120,7 +127,7 @@ def _axis_quat(axis: int, half):
 
 
 def euler_to_quat(
-    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz", *, degrees: bool = False
+    angles: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
 ) -> Float[Array, "*batch 4"]:
     r"""The canonical quaternion `(w, x, y, z)` of Euler angles, in any of the 24 conventions.
 
@@ -157,7 +164,7 @@ def _lock_tolerance(dtype) -> float:
 
 
 def quat_to_euler(
-    q: Float[ArrayLike, "*batch 4"], seq: str = "xyz", *, degrees: bool = False
+    q: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
 ) -> Float[Array, "*batch 3"]:
     r"""Euler angles of quaternions `(w, x, y, z)`, in any of the 24 conventions.
 
@@ -191,7 +198,7 @@ def quat_to_euler(
     return _euler_from_unit_quat(q, axes, intrinsic, degrees)
 
 
-def _euler_from_unit_quat(q, axes, intrinsic: bool, degrees: bool):
+def _euler_from_unit_quat(q, axes, intrinsic: bool, degrees: Flag):
     """Bernardes & Viollet 2022 on a unit quaternion (no checks)."""
     i, j, k = axes
     if intrinsic:
@@ -238,7 +245,7 @@ def _euler_from_unit_quat(q, axes, intrinsic: bool, degrees: bool):
 
 
 def matrix_to_euler(
-    R: Float[ArrayLike, "*batch 3 3"], seq: str = "xyz", *, degrees: bool = False
+    R: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
 ) -> Float[Array, "*batch 3"]:
     r"""Euler angles of rotation matrices, in any of the 24 conventions.
 
@@ -268,7 +275,7 @@ def matrix_to_euler(
 
 
 def euler_variants(
-    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz", *, degrees: bool = False
+    angles: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
 ) -> Float[Array, "*batch 4 3 3"]:
     r"""The notes' four matrices for one set of angles: fixed or rotating axes, times
     rotating the object or the reference frame.
@@ -306,7 +313,7 @@ def euler_variants(
 
 
 def small_angle_matrix(
-    angles: Float[ArrayLike, "*batch 3"], seq: str = "xyz", *, degrees: bool = False
+    angles: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
 ) -> Float[Array, "*batch 3 3"]:
     r"""The first-order (small-angle) rotation matrix $I + S_{(\omega, \varphi, \kappa)}$.
 
@@ -342,11 +349,11 @@ def small_angle_matrix(
 
 
 def euler_is_gimbal_locked(
-    angles: Float[ArrayLike, "*batch 3"],
+    angles: RealArrayLike,
     seq: str = "xyz",
     *,
-    atol: float | None = None,
-    degrees: bool = False,
+    atol: Tolerance = None,
+    degrees: Flag = False,
 ) -> Bool[Array, "*batch"]:
     r"""Whether Euler angles sit at gimbal lock, where the first and third axes align.
 

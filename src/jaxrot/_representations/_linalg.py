@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Bool, Float
+from jaxtyping import Array, Bool, Float
 
 from .._numerics._checks import (
+    RealArrayLike,
+    Tolerance,
     _fmt_shape,
     check_broadcast,
     check_shape,
@@ -17,7 +19,7 @@ from .._numerics._safe import safe_reciprocal
 from .._numerics._tolerances import default_atol
 
 
-def skew(x: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+def skew(x: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""The skew-symmetric matrix $S_x$ of a 3-vector, the cross product as a matrix.
 
     $$S_x = \begin{bmatrix} 0 & -z & y \\ z & 0 & -x \\ -y & x & 0 \end{bmatrix},
@@ -39,7 +41,7 @@ def skew(x: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
     )
 
 
-def vee(S: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
+def vee(S: RealArrayLike) -> Float[Array, "*batch 3"]:
     r"""The inverse of [`jaxrot.skew`][]: the vector of the antisymmetric part of a matrix.
 
     $$\operatorname{vee}(S) = \tfrac12 (S_{32} - S_{23},\ S_{13} - S_{31},\ S_{21} - S_{12}),
@@ -63,9 +65,7 @@ def vee(S: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
     )
 
 
-def dyadic(
-    x: Float[ArrayLike, "*batch n"], u: Float[ArrayLike, "*batch n"] | None = None
-) -> Float[Array, "*batch n n"]:
+def dyadic(x: RealArrayLike, u: RealArrayLike | None = None) -> Float[Array, "*batch n n"]:
     r"""The dyadic (outer) product $x u^T$; with `u=None`, the notes' $D_x = x x^T$.
 
     $$(x u^T)_{ij} = x_i u_j, \qquad D_x^T = D_x, \qquad D_x^2 = D_x \text{ for } \|x\| = 1.$$
@@ -98,9 +98,7 @@ def _check_square(fn: str, name: str, M):
         )
 
 
-def is_orthogonal(
-    M: Float[ArrayLike, "*batch n n"], *, atol: float | None = None
-) -> Bool[Array, "*batch"]:
+def is_orthogonal(M: RealArrayLike, *, atol: Tolerance = None) -> Bool[Array, "*batch"]:
     r"""Whether $M^T M = I$, entrywise within `atol`.
 
     The notes' reflection $T_\alpha$ is orthogonal ($T_\alpha^T T_\alpha = I$) but
@@ -123,9 +121,7 @@ def is_orthogonal(
     return jnp.all(jnp.abs(err) <= atol, axis=(-2, -1))
 
 
-def is_rotation(
-    M: Float[ArrayLike, "*batch n n"], *, atol: float | None = None
-) -> Bool[Array, "*batch"]:
+def is_rotation(M: RealArrayLike, *, atol: Tolerance = None) -> Bool[Array, "*batch"]:
     r"""Whether $M \in SO(n)$: orthogonal ($M^T M = I$) with $\det M = +1$, within `atol`.
 
     **Arguments:**
@@ -201,7 +197,7 @@ def _top_eigenvector_jvp(primals, tangents):
     return top, jnp.einsum("...ij,...j->...i", vecs, coeff)
 
 
-def project_to_rotation(M: Float[ArrayLike, "*batch n n"]) -> Float[Array, "*batch n n"]:
+def project_to_rotation(M: RealArrayLike) -> Float[Array, "*batch n n"]:
     r"""The rotation nearest to `M` in the Frobenius norm.
 
     With the SVD $M = U \Sigma V^T$, the answer is $U \operatorname{diag}(1, \dots, 1, d) V^T$

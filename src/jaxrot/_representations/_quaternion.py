@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
+from jax.typing import DTypeLike
+from jaxtyping import Array, Float, PRNGKeyArray
 
-from .._numerics._checks import check_broadcast, check_shape, common_float, float_input
+from .._numerics._checks import (
+    RealArrayLike,
+    check_broadcast,
+    check_shape,
+    common_float,
+    float_input,
+)
 from .._numerics._safe import (
     atan_ratio,
     half_angle_terms,
@@ -113,9 +120,7 @@ def _canonical(q):
     return q * s[..., None]
 
 
-def quat_multiply(
-    q: Float[ArrayLike, "*batch 4"], r: Float[ArrayLike, "*batch 4"]
-) -> Float[Array, "*batch 4"]:
+def quat_multiply(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The Hamilton product $q \cdot r$ of quaternions `(w, x, y, z)`.
 
     $$q \cdot r = \begin{bmatrix} q_0 r_0 - \mathbf q^T \mathbf r \\
@@ -142,7 +147,7 @@ def quat_multiply(
     return _product(q, r)
 
 
-def quat_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_conjugate(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The conjugate $q^* = (q_0, -\mathbf q)$ of quaternions `(w, x, y, z)`.
 
     $(r q)^* = q^* r^*$, and for unit $q$, $q^* = q^{-1}$ is the inverse rotation.
@@ -158,7 +163,7 @@ def quat_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return _conj(_quat("quat_conjugate", "q", q))
 
 
-def quat_norm(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch"]:
+def quat_norm(q: RealArrayLike) -> Float[Array, "*batch"]:
     r"""The norm $|q| = \sqrt{q_0^2 + q_1^2 + q_2^2 + q_3^2}$ of quaternions `(w, x, y, z)`.
 
     Its gradient at $q = 0$ is 0 rather than NaN. `q` is scaled by a power of two before
@@ -178,7 +183,7 @@ def quat_norm(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch"]:
     return (safe_sqrt(n2) * p_inv).astype(q.dtype)
 
 
-def quat_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_normalize(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The unit quaternion $q / |q|$, the same rotation as $q$ ($q \cong s q$ for $s \ne 0$).
 
     `quat_normalize(s * q) == sign(s) * quat_normalize(q)` for every $s \ne 0$ with $s q$
@@ -198,7 +203,7 @@ def quat_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return _normalize(_quat("quat_normalize", "q", q))
 
 
-def quat_inverse(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_inverse(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The inverse $q^{-1} = q^* / |q|^2$, so that $q q^{-1} = q^{-1} q = 1$.
 
     $(r q)^{-1} = q^{-1} r^{-1}$. `q` is scaled by a power of two before squaring, so the
@@ -225,13 +230,16 @@ def quat_inverse(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return jnp.stack(inv, -1).astype(q.dtype)
 
 
-def quat_identity(shape: tuple[int, ...] = (), dtype=None) -> Float[Array, "*shape 4"]:
+def quat_identity(
+    shape: int | tuple[int, ...] = (), *, dtype: DTypeLike | None = None
+) -> Float[Array, "*shape 4"]:
     r"""The identity rotation $1 = (1, 0, 0, 0)$ in `(w, x, y, z)` order.
 
     **Arguments:**
 
-    - `shape`: batch shape.
-    - `dtype`: float dtype; defaults to JAX's default float (float32, or float64 with x64).
+    - `shape`: batch shape (an int `n` is `(n,)`).
+    - `dtype`: float dtype (keyword-only); defaults to JAX's default float (float32, or
+      float64 with x64).
 
     **Returns:**
 
@@ -244,7 +252,7 @@ def quat_identity(shape: tuple[int, ...] = (), dtype=None) -> Float[Array, "*sha
     return one.at[..., 0].set(1)
 
 
-def quat_left_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 4"]:
+def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
     r"""The notes' $T_q$: left multiplication by $q$ as a matrix, $q \cdot r = T_q\, r$.
 
     $$T_q = \begin{bmatrix} q_0 & -\mathbf q^T \\ \mathbf q & q_0 I + S_{\mathbf q} \end{bmatrix}
@@ -271,7 +279,7 @@ def quat_left_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 
     )
 
 
-def quat_right_matrix(r: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 4"]:
+def quat_right_matrix(r: RealArrayLike) -> Float[Array, "*batch 4 4"]:
     r"""The notes' $\hat T_r$: right multiplication by $r$ as a matrix, $q \cdot r = \hat T_r\, q$.
 
     $$\hat T_r = \begin{bmatrix} r_0 & -\mathbf r^T \\ \mathbf r & r_0 I - S_{\mathbf r}
@@ -298,9 +306,7 @@ def quat_right_matrix(r: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4
     )
 
 
-def quat_rotate(
-    q: Float[ArrayLike, "*batch 4"], v: Float[ArrayLike, "*batch 3"]
-) -> Float[Array, "*batch 3"]:
+def quat_rotate(q: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batch 3"]:
     r"""Rotate vectors by quaternions: the vector part of $q\, p\, q^{-1}$ with $p = (0, v)$.
 
     $$q\, p\, q^{-1} = (0,\ R(q)\, v), \qquad
@@ -362,7 +368,7 @@ def matrix_from_quat_parts(w, x, y, z, s):
     )
 
 
-def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"]:
+def quat_to_matrix(q: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""The rotation matrix of quaternions `(w, x, y, z)` (the notes' matrix form).
 
     $$R(q) = \frac{1}{|q|^2}\left\{\mathbf q \mathbf q^T + (q_0 I + S_{\mathbf q})^2\right\}
@@ -392,7 +398,7 @@ def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"
     return matrix_from_quat_parts(w, x, y, z, s).astype(q.dtype)
 
 
-def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"]:
+def matrix_to_quat(R: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The canonical unit quaternion `(w, x, y, z)` of rotation matrices.
 
     `quat_to_matrix(matrix_to_quat(R)) == R` for $R \in SO(3)$, and the result is
@@ -439,7 +445,7 @@ def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"
     return _canonical(v / jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True)))
 
 
-def quat_canonicalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_canonicalize(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""Pick the canonical sign of quaternions `(w, x, y, z)`: $w > 0$, or, when $w = 0$,
     the first non-zero component positive.
 
@@ -457,7 +463,7 @@ def quat_canonicalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4
     return _canonical(_quat("quat_canonicalize", "q", q))
 
 
-def quat_to_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_to_xyzw(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""Reorder scalar-first `(w, x, y, z)` into scalar-last `(x, y, z, w)` (SciPy, ROS).
 
     `quat_from_xyzw(quat_to_xyzw(q)) == q`.
@@ -474,7 +480,7 @@ def quat_to_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return jnp.concatenate([q[..., 1:], q[..., :1]], -1)
 
 
-def quat_from_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_from_xyzw(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""Reorder scalar-last `(x, y, z, w)` (SciPy, ROS) into scalar-first `(w, x, y, z)`.
 
     `quat_from_xyzw([x, y, z, w]) == [w, x, y, z]`, so `quat_from_xyzw(Rotation.as_quat())`
@@ -525,9 +531,9 @@ def _exp_unit(v):
 
 
 def quat_slerp(
-    q0: Float[ArrayLike, "*batch 4"],
-    q1: Float[ArrayLike, "*batch 4"],
-    t: Float[ArrayLike, "*batch"],
+    q0: RealArrayLike,
+    q1: RealArrayLike,
+    t: RealArrayLike,
 ) -> Float[Array, "*batch 4"]:
     r"""Spherical linear interpolation between rotations, along the shortest arc.
 
@@ -587,7 +593,7 @@ def quat_slerp(
 
 
 def quat_random(
-    key: PRNGKeyArray, shape: tuple[int, ...] = (), dtype=None
+    key: PRNGKeyArray, shape: int | tuple[int, ...] = (), *, dtype: DTypeLike | None = None
 ) -> Float[Array, "*shape 4"]:
     r"""Random rotations, uniform on SO(3) (Haar measure), as canonical quaternions.
 
@@ -598,8 +604,8 @@ def quat_random(
     **Arguments:**
 
     - `key`: a JAX PRNG key.
-    - `shape`: batch shape.
-    - `dtype`: float dtype; defaults to JAX's default float.
+    - `shape`: batch shape (an int `n` is `(n,)`).
+    - `dtype`: float dtype (keyword-only); defaults to JAX's default float.
 
     **Returns:**
 
@@ -612,9 +618,7 @@ def quat_random(
     return _canonical(_normalize(g))
 
 
-def quat_distance(
-    q: Float[ArrayLike, "*batch 4"], r: Float[ArrayLike, "*batch 4"]
-) -> Float[Array, "*batch"]:
+def quat_distance(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch"]:
     r"""The geodesic angle between two rotations, in $[0, \pi]$.
 
     $$d(q, r) = 2 \operatorname{atan2}\big(|\operatorname{vec}(q^{-1} r)|,
@@ -640,9 +644,7 @@ def quat_distance(
     return 2.0 * safe_atan2(safe_norm(d[..., 1:]), jnp.abs(d[..., 0]))
 
 
-def matrix_distance(
-    R1: Float[ArrayLike, "*batch 3 3"], R2: Float[ArrayLike, "*batch 3 3"]
-) -> Float[Array, "*batch"]:
+def matrix_distance(R1: RealArrayLike, R2: RealArrayLike) -> Float[Array, "*batch"]:
     r"""The geodesic angle between two rotation matrices, in $[0, \pi]$.
 
     With $R = R_1^T R_2$: $\sin\theta = |\operatorname{vee}(R)|$ and
@@ -670,9 +672,7 @@ def matrix_distance(
     return safe_atan2(safe_norm(s), c)
 
 
-def quat_mean(
-    q: Float[ArrayLike, "*batch N 4"], weights: Float[ArrayLike, "*batch N"] | None = None
-) -> Float[Array, "*batch 4"]:
+def quat_mean(q: RealArrayLike, weights: RealArrayLike | None = None) -> Float[Array, "*batch 4"]:
     r"""The chordal L2 mean of rotations over axis `-2` (Markley et al. 2007).
 
     $$\bar q = \arg\max_{|q| = 1} q^T M q, \qquad M = \sum_i w_i\, \hat q_i \hat q_i^T,$$

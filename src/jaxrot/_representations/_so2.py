@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Complex, Float
+from jaxtyping import Array, Complex, Float
 
-from .._numerics._checks import float_input
+from .._numerics._checks import ComplexArrayLike, RealArrayLike, float_input
 from .._numerics._trig import atan2, sincos
 
 
@@ -14,7 +14,7 @@ def _mat2(a, b, c, d):
     return jnp.stack([jnp.stack([a, b], -1), jnp.stack([c, d], -1)], -2)
 
 
-def so2_matrix(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+def so2_matrix(alpha: RealArrayLike) -> Float[Array, "*batch 2 2"]:
     r"""The plane rotation $R_\alpha$ (counter-clockwise by `alpha`, active: $x' = R_\alpha x$).
 
     $$R_\alpha = \begin{bmatrix} \cos\alpha & -\sin\alpha \\ \sin\alpha & \cos\alpha \end{bmatrix},
@@ -33,7 +33,7 @@ def so2_matrix(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
     return _mat2(c, -s, s, c)
 
 
-def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
+def so2_angle(R: RealArrayLike) -> Float[Array, "*batch"]:
     r"""The angle of a plane rotation: `so2_angle(so2_matrix(a)) == a` for $a \in (-\pi, \pi]$.
 
     $$\alpha = \operatorname{atan2}(R_{21}, R_{11}).$$
@@ -52,7 +52,7 @@ def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
     return jnp.where(a == -jnp.pi, jnp.pi, a)
 
 
-def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+def so2_reflection(alpha: RealArrayLike) -> Float[Array, "*batch 2 2"]:
     r"""The notes' reflection $T_\alpha$: orthogonal, but $\det T_\alpha = -1$.
 
     $$T_\alpha = \begin{bmatrix} \cos\alpha & \sin\alpha \\ \sin\alpha & -\cos\alpha \end{bmatrix}
@@ -73,7 +73,7 @@ def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 
     return _mat2(c, s, s, -c)
 
 
-def so2_from_complex(z: Complex[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+def so2_from_complex(z: ComplexArrayLike) -> Float[Array, "*batch 2 2"]:
     r"""The matrix of multiplication by $z = a + ib$: $aI + S_b$.
 
     $$z w \leftrightarrow (aI + S_b) \begin{bmatrix} c \\ d \end{bmatrix}
@@ -99,7 +99,7 @@ def so2_from_complex(z: Complex[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 
     return _mat2(a, -b, b, a)
 
 
-def so2_to_complex(R: Float[ArrayLike, "*batch 2 2"]) -> Complex[Array, "*batch"]:
+def so2_to_complex(R: RealArrayLike) -> Complex[Array, "*batch"]:
     r"""The complex number $a + ib$ of a matrix $aI + S_b$: $R_{11} + i R_{21}$.
 
     `so2_to_complex(so2_matrix(t)) == exp(i t)`; the inverse of [`jaxrot.so2_from_complex`][].

@@ -14,9 +14,16 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import ArrayLike, Float
 
-from .._numerics._checks import check_broadcast, check_flag, check_tolerance, float_input
+from .._numerics._checks import (
+    Flag,
+    RealArrayLike,
+    Tolerance,
+    check_broadcast,
+    check_flag,
+    check_tolerance,
+    float_input,
+)
 from .._representations._euler import _AXIS_SEQUENCES, euler_to_matrix
 
 _FN = "identify_euler_convention"
@@ -248,11 +255,11 @@ def _describe(seq: str, active: bool, negated: bool, degrees: bool) -> tuple[str
 
 
 def identify_euler_convention(
-    R: Float[ArrayLike, "*batch 3 3"],
-    angles: Float[ArrayLike, "*batch 3"],
+    R: RealArrayLike,
+    angles: RealArrayLike,
     *,
-    degrees: bool = False,
-    atol: float | None = None,
+    degrees: Flag = False,
+    atol: Tolerance = None,
 ) -> EulerIdentification:
     """Find every Euler convention that turns `angles` into the matrix `R`.
 
