@@ -98,7 +98,7 @@ def test_skew_dyadic_properties(dtype):
     r = random_unit_vectors(seed=17).astype(dtype)
     S, D = jaxrot.skew(r), jaxrot.dyadic(r)
     assert_close(D @ D, D, t, "D_x² = D_x")
-    assert_close(S @ S, D - np.eye(3), t, "S_x² = D_x - I")
+    assert_close(S @ S, np64(D) - np.eye(3), t, "S_x² = D_x - I")
     # Non-unit x: S_x² = D_x - |x|² I (the unit case is the identity above).
     S, D = jaxrot.skew(x), jaxrot.dyadic(x)
     n2 = np.sum(rounded(x, dtype) ** 2, -1)[:, None, None]

@@ -116,6 +116,19 @@ def check_broadcast(fn: str, names: tuple[str, ...], *batch_shapes):
         raise ValueError(f"{fn}: batch shapes do not broadcast: {got}") from None
 
 
+def broadcast_batch(fn: str, names: tuple[str, ...], xs, core_ndims: tuple[int, ...]):
+    """Broadcast arrays to their common batch shape, explicitly (jaxrot relies on no
+    implicit rank promotion): `xs[i]` keeps its last `core_ndims[i]` axes (4 for a
+    quaternion is 1, a matrix 2, a scalar 0). Batch shapes that do not broadcast raise
+    `check_broadcast`'s `ValueError` naming the arguments."""
+    batches = [x.shape[: x.ndim - k] for x, k in zip(xs, core_ndims, strict=True)]
+    batch = tuple(check_broadcast(fn, names, *batches))
+    return [
+        x if b == batch else jnp.broadcast_to(x, batch + x.shape[x.ndim - k :])
+        for x, b, k in zip(xs, batches, core_ndims, strict=True)
+    ]
+
+
 def _short_repr(value, limit: int = 40) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."

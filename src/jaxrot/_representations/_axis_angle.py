@@ -10,7 +10,7 @@ from jaxtyping import Array, Float
 from .._numerics._checks import (
     Flag,
     RealArrayLike,
-    check_broadcast,
+    broadcast_batch,
     check_flag,
     common_float,
     float_input,
@@ -45,7 +45,7 @@ def _unit_axis_and_angle(fn: str, axis, angle, degrees):
     degrees = check_flag(fn, "degrees", degrees)
     axis = float_input(fn, "axis", axis, (3,))
     angle = float_input(fn, "angle", angle)
-    check_broadcast(fn, ("axis", "angle"), axis.shape[:-1], angle.shape)
+    axis, angle = broadcast_batch(fn, ("axis", "angle"), (axis, angle), (1, 0))
     axis, angle = common_float(axis, angle)
     dtype = axis.dtype
     angle = angle.astype(compute_dtype(dtype))

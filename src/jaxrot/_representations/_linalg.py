@@ -10,7 +10,7 @@ from .._numerics._checks import (
     RealArrayLike,
     Tolerance,
     _fmt_shape,
-    check_broadcast,
+    broadcast_batch,
     check_shape,
     check_tolerance,
     float_input,
@@ -87,7 +87,7 @@ def dyadic(x: RealArrayLike, u: RealArrayLike | None = None) -> Float[Array, "*b
     else:
         u = float_input("dyadic", "u", u)
         check_shape("dyadic", "u", u, (x.shape[-1],))
-        check_broadcast("dyadic", ("x", "u"), x.shape[:-1], u.shape[:-1])
+        x, u = broadcast_batch("dyadic", ("x", "u"), (x, u), (1, 1))
     return x[..., :, None] * u[..., None, :]
 
 
@@ -117,7 +117,8 @@ def is_orthogonal(M: RealArrayLike, *, atol: Tolerance = None) -> Bool[Array, "*
     _check_square("is_orthogonal", "M", M)
     atol = check_tolerance("is_orthogonal", "atol", atol)
     atol = default_atol(M.dtype) if atol is None else atol
-    err = jnp.swapaxes(M, -1, -2) @ M - jnp.eye(M.shape[-1], dtype=M.dtype)
+    MtM = jnp.swapaxes(M, -1, -2) @ M
+    err = MtM - jnp.broadcast_to(jnp.eye(M.shape[-1], dtype=M.dtype), MtM.shape)
     return jnp.all(jnp.abs(err) <= atol, axis=(-2, -1))
 
 

@@ -9,6 +9,7 @@ from jaxtyping import Array, Float, PRNGKeyArray
 
 from .._numerics._checks import (
     RealArrayLike,
+    broadcast_batch,
     check_broadcast,
     check_shape,
     common_float,
@@ -68,7 +69,7 @@ def _hamilton_flips(q, r):
     i_r = jnp.flip(pairs, -1).reshape(batch + (4,))
     j_r = jnp.flip(pairs, -2).reshape(batch + (4,))
     k_r = jnp.flip(r, -1)
-    si, sj, sk = (jnp.asarray(s, r.dtype) for s in _UNIT_PRODUCT_SIGNS)
+    si, sj, sk = (jnp.broadcast_to(jnp.asarray(s, r.dtype), r.shape) for s in _UNIT_PRODUCT_SIGNS)
     # Paired as (q0 r + q3 k r) + (q1 i r + q2 j r), so that the terms of q q* and q* q
     # cancel exactly, as in the component form (unless XLA fuses a pair into an FMA).
     return (q[..., :1] * r + q[..., 3:] * (sk * k_r)) + (
@@ -92,7 +93,7 @@ def _product_jvp(primals, tangents):
 
 
 def _conj(q):
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
+    return q * jnp.broadcast_to(jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype), q.shape)
 
 
 def _normalize(q):
@@ -142,7 +143,7 @@ def quat_multiply(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch 4"
     """
     q = _quat("quat_multiply", "q", q)
     r = _quat("quat_multiply", "r", r)
-    check_broadcast("quat_multiply", ("q", "r"), q.shape[:-1], r.shape[:-1])
+    q, r = broadcast_batch("quat_multiply", ("q", "r"), (q, r), (1, 1))
     q, r = common_float(q, r)
     return _product(q, r)
 
@@ -333,7 +334,7 @@ def quat_rotate(q: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batch 3"]:
     """
     q = _quat("quat_rotate", "q", q)
     v = float_input("quat_rotate", "v", v, (3,))
-    check_broadcast("quat_rotate", ("q", "v"), q.shape[:-1], v.shape[:-1])
+    q, v = broadcast_batch("quat_rotate", ("q", "v"), (q, v), (1, 1))
     q, v = common_float(q, v)
     dtype = q.dtype
     v = v.astype(compute_dtype(dtype))
@@ -560,7 +561,7 @@ def quat_slerp(
     q0 = _quat("quat_slerp", "q0", q0)
     q1 = _quat("quat_slerp", "q1", q1)
     t = float_input("quat_slerp", "t", t)
-    check_broadcast("quat_slerp", ("q0", "q1", "t"), q0.shape[:-1], q1.shape[:-1], t.shape)
+    q0, q1, t = broadcast_batch("quat_slerp", ("q0", "q1", "t"), (q0, q1, t), (1, 1, 0))
     q0, q1, t = common_float(q0, q1, t)
     dtype = q0.dtype
     t = t.astype(compute_dtype(dtype))
@@ -638,7 +639,7 @@ def quat_distance(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch"]:
     """
     q = _quat("quat_distance", "q", q)
     r = _quat("quat_distance", "r", r)
-    check_broadcast("quat_distance", ("q", "r"), q.shape[:-1], r.shape[:-1])
+    q, r = broadcast_batch("quat_distance", ("q", "r"), (q, r), (1, 1))
     q, r = common_float(q, r)
     d = _hamilton(_conj(_normalize(q)), _normalize(r))
     return 2.0 * safe_atan2(safe_norm(d[..., 1:]), jnp.abs(d[..., 0]))
@@ -664,7 +665,7 @@ def matrix_distance(R1: RealArrayLike, R2: RealArrayLike) -> Float[Array, "*batc
     """
     R1 = float_input("matrix_distance", "R1", R1, (3, 3))
     R2 = float_input("matrix_distance", "R2", R2, (3, 3))
-    check_broadcast("matrix_distance", ("R1", "R2"), R1.shape[:-2], R2.shape[:-2])
+    R1, R2 = broadcast_batch("matrix_distance", ("R1", "R2"), (R1, R2), (2, 2))
     R1, R2 = common_float(R1, R2)
     R = jnp.swapaxes(R1, -1, -2) @ R2
     s = vee(R)
