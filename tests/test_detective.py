@@ -11,6 +11,8 @@ from scipy.spatial.transform import Rotation
 import jaxrot
 from jaxrot._tools._detective import identify_euler_convention
 
+from .helpers import raise_type_error
+
 AXIS_SEQS = ("xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz")
 GENERIC = np.array([[0.3, -0.5, 1.1], [1.2, 0.4, -0.7], [-2.0, 0.9, 0.25]])
 
@@ -292,12 +294,13 @@ def test_bad_options():
         msg = str(info.value)
         assert msg.startswith("identify_euler_convention: argument `atol`"), msg
         assert ">= 0" in msg
+    fn = "identify_euler_convention"
     for bad in ("1e-3", True, np.array([1e-3, 1e-3]), 1j):
-        with pytest.raises(TypeError, match=r"identify_euler_convention: argument `atol`"):
-            identify_euler_convention(R, a, atol=bad)
+        msg = raise_type_error(identify_euler_convention, fn, "atol", R, a, atol=bad)
+        assert msg.startswith(f"{fn}: argument `atol`"), msg
     for bad in ("no", "yes", "", 1, 0, None, jnp.asarray(True)):
-        with pytest.raises(TypeError, match=r"identify_euler_convention: option `degrees`"):
-            identify_euler_convention(R, a, degrees=bad)
+        msg = raise_type_error(identify_euler_convention, fn, "degrees", R, a, degrees=bad)
+        assert msg.startswith(f"{fn}: option `degrees`"), msg
     with pytest.raises(TypeError, match=r"identify_euler_convention: argument `R` must be real"):
         identify_euler_convention(R + 0j, a)
     # Valid spellings: 0 is an exact match, NumPy scalars and bools are fine.

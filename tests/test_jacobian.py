@@ -39,6 +39,7 @@ from .helpers import (
     random_unit_vectors,
     random_vectors,
     special_quats,
+    without_hook,
 )
 
 PUBLIC = (
@@ -514,6 +515,8 @@ def test_errors():
     with pytest.raises(ValueError, match="quat_rate_matrix.*frame"):
         quat_rate_matrix(jnp.array([1.0, 0, 0, 0]), frame="Space")
     with pytest.raises(ValueError, match="rotvec_rate_matrix.*frame"):
+        without_hook(rotvec_rate_matrix)(jnp.zeros(3), frame=None)
+    with pytest.raises(TypeError, match="parameter 'frame'"):  # `frame: str`, under the hook
         rotvec_rate_matrix(jnp.zeros(3), frame=None)
     for bad in INVALID_SEQS:
         for f in (euler_jacobian, euler_rate_matrix, gimbal_lock_margin):

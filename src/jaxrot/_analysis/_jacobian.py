@@ -348,7 +348,7 @@ def _so3_parts(fn: str, v):
     v = float_input(fn, "v", v, (3,))
     S = skew(v)
     theta2 = jnp.sum(v * v, axis=-1)[..., None, None]
-    eye = jnp.eye(3, dtype=v.dtype)
+    eye = jnp.broadcast_to(jnp.eye(3, dtype=v.dtype), S.shape)
     return S, S @ S, theta2, eye
 
 

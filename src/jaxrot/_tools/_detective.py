@@ -349,14 +349,14 @@ def identify_euler_convention(
     errs = []
     for seq in seqs:
         M = euler_to_matrix(both, seq, degrees=degrees)  # (2, ..., 3, 3)
-        e_active = jnp.max(jnp.abs(M - R), axis=batch_axes)
+        e_active = jnp.max(jnp.abs(M - R[None]), axis=batch_axes)
         # Transposed back, so that entry (i, j) is always the error of R's entry (i, j).
-        e_passive = jnp.swapaxes(jnp.max(jnp.abs(M - RT), axis=batch_axes), -1, -2)
+        e_passive = jnp.swapaxes(jnp.max(jnp.abs(M - RT[None]), axis=batch_axes), -1, -2)
         errs.append(jnp.stack([e_active, e_passive], axis=1))
     errs = np.asarray(jnp.stack(errs), dtype=np.float64)  # (24, 2, 2, 3, 3)
 
     # max over batch of |RᵀR - I| and of |det R - 1|: is R a rotation at all?
-    eye = jnp.eye(3, dtype=dtype)
+    eye = jnp.broadcast_to(jnp.eye(3, dtype=dtype), R.shape)
     orth = float(np.max(np.abs(np.asarray(RT @ R - eye))))
     dets = np.asarray(jnp.linalg.det(R), dtype=np.float64).reshape(-1)
     det = float(dets[np.argmax(np.abs(dets - 1.0))])
