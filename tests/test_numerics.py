@@ -338,9 +338,10 @@ def test_atan2_broadcasts_and_differentiates(dtype):
     assert a.shape == (5, 3)
     # The derivative is the formula (x dy - y dx) / (x^2 + y^2), as jnp.arctan2's.
     gy, gx = jax.grad(lambda y, x: _trig.atan2(y, x).sum(), argnums=(0, 1))(y, x)
-    r2 = x * x + y * y
+    x2 = x[None, :]  # explicit: the tests, like jaxrot, use no implicit rank promotion
+    r2 = x2 * x2 + y * y
     eps = np.finfo(dtype).eps
-    np.testing.assert_allclose(gy, (x / r2).sum(axis=1, keepdims=True), rtol=4 * eps)
+    np.testing.assert_allclose(gy, (x2 / r2).sum(axis=1, keepdims=True), rtol=4 * eps)
     np.testing.assert_allclose(gx, (-y / r2).sum(axis=0), rtol=4 * eps)
     np.testing.assert_array_equal(
         jax.vmap(_trig.atan2)(y[:, 0], y[:, 0] + 3), _trig.atan2(y, y + 3)[:, 0]
