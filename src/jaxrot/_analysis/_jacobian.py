@@ -21,13 +21,21 @@ the space (fixed-frame) angular velocity is ω̂ = Ṙ Rᵀ, the body angular ve
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
-from .._numerics._checks import RealArrayLike, Tolerance, check_tolerance, float_input
+from .._numerics._checks import (
+    Flag,
+    RealArrayLike,
+    Tolerance,
+    check_flag,
+    check_tolerance,
+    float_input,
+)
 from .._numerics._safe import half_cot_term, one_minus_cos_over_sq, theta_minus_sin_over_cube
 from .._representations._axis_angle import rotvec_to_matrix
 from .._representations._euler import euler_to_matrix, parse_seq
@@ -50,6 +58,17 @@ def _check_frame(fn: str, frame) -> str:
     if frame not in _FRAMES:
         raise ValueError(f"{fn}: argument `frame` must be 'space' or 'body', got {frame!r}")
     return frame
+
+
+# The derivative of an angle in radians with respect to the same angle in degrees.
+_PER_DEGREE = math.pi / 180
+
+
+def _radians(fn: str, name: str, x, trailing: tuple[int, ...], degrees):
+    """The checked input in radians, and whether it was given in degrees."""
+    degrees = check_flag(fn, "degrees", degrees)
+    x = float_input(fn, name, x, trailing)
+    return (jnp.deg2rad(x) if degrees else x), degrees
 
 
 def _partials(to_matrix: Callable, x):
@@ -89,7 +108,9 @@ def _rate_matrix(to_matrix: Callable, x, frame: str):
 # --------------------------------------------------------------------------------------
 
 
-def euler_jacobian(angles: RealArrayLike, seq: str = "xyz") -> Float[Array, "*batch 9 3"]:
+def euler_jacobian(
+    angles: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
+) -> Float[Array, "*batch 9 3"]:
     r"""Jacobian of the rotation matrix with respect to the Euler angles, by autodiff.
 
     $$J = \frac{\partial\, \mathrm{vec}(R)}{\partial \theta}, \qquad
@@ -104,18 +125,21 @@ def euler_jacobian(angles: RealArrayLike, seq: str = "xyz") -> Float[Array, "*ba
 
     - `angles`: Euler angles in radians, shape `(..., 3)`, in the order of the letters.
     - `seq`: one of the 24 conventions (lowercase extrinsic, uppercase intrinsic).
+    - `degrees`: whether the angles are in degrees; then J is ∂vec(R)/∂θ per degree:
+      `euler_jacobian(a, seq, degrees=True) == euler_jacobian(a * pi / 180, seq) * pi / 180`.
 
     **Returns:**
 
     `J` of shape `(..., 9, 3)`.
     """
     seq = _check_seq("euler_jacobian", seq)
-    angles = float_input("euler_jacobian", "angles", angles, (3,))
-    return _flat_jacobian(lambda a: euler_to_matrix(a, seq), angles)
+    angles, degrees = _radians("euler_jacobian", "angles", angles, (3,), degrees)
+    J = _flat_jacobian(lambda a: euler_to_matrix(a, seq), angles)
+    return J * _PER_DEGREE if degrees else J
 
 
 def euler_rate_matrix(
-    angles: RealArrayLike, seq: str = "xyz", *, frame: str = "space"
+    angles: RealArrayLike, seq: str = "xyz", *, frame: str = "space", degrees: Flag = False
 ) -> Float[Array, "*batch 3 3"]:
     r"""The matrix E mapping Euler-angle rates to angular velocity, ω = E θ̇, by autodiff.
 
@@ -137,6 +161,9 @@ def euler_rate_matrix(
     - `seq`: one of the 24 conventions.
     - `frame`: `"space"` (angular velocity in the fixed frame) or `"body"` (in the
       rotated frame). Anything else raises `ValueError`.
+    - `degrees`: whether the angles are in degrees; the rates θ̇ and ω are then in
+      degrees per unit time too, so E is unchanged:
+      `euler_rate_matrix(a, seq, degrees=True) == euler_rate_matrix(a * pi / 180, seq)`.
 
     **Returns:**
 
@@ -144,11 +171,13 @@ def euler_rate_matrix(
     """
     seq = _check_seq("euler_rate_matrix", seq)
     frame = _check_frame("euler_rate_matrix", frame)
-    angles = float_input("euler_rate_matrix", "angles", angles, (3,))
+    angles, _ = _radians("euler_rate_matrix", "angles", angles, (3,), degrees)
     return _rate_matrix(lambda a: euler_to_matrix(a, seq), angles, frame)
 
 
-def gimbal_lock_margin(angles: RealArrayLike, seq: str = "xyz") -> Float[Array, "*batch"]:
+def gimbal_lock_margin(
+    angles: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
+) -> Float[Array, "*batch"]:
     r"""Distance from gimbal lock: the smallest singular value of the rate matrix E.
 
     In closed form (θ₂ the middle angle),
@@ -170,13 +199,15 @@ def gimbal_lock_margin(angles: RealArrayLike, seq: str = "xyz") -> Float[Array, 
 
     - `angles`: Euler angles in radians, shape `(..., 3)`.
     - `seq`: one of the 24 conventions.
+    - `degrees`: whether the angles are in degrees; E, and so the margin, is unchanged:
+      `gimbal_lock_margin(a, seq, degrees=True) == gimbal_lock_margin(a * pi / 180, seq)`.
 
     **Returns:**
 
     The margin, shape `(...)`, in [0, 1].
     """
     seq = _check_seq("gimbal_lock_margin", seq)
-    angles = float_input("gimbal_lock_margin", "angles", angles, (3,))
+    angles, _ = _radians("gimbal_lock_margin", "angles", angles, (3,), degrees)
     E = _rate_matrix(lambda a: euler_to_matrix(a, seq), angles, "space")
     return singular_values(E)[..., -1]
 
@@ -208,7 +239,9 @@ def quat_jacobian(q: RealArrayLike) -> Float[Array, "*batch 9 4"]:
     return _flat_jacobian(quat_to_matrix, q)
 
 
-def quat_rate_matrix(q: RealArrayLike, *, frame: str = "space") -> Float[Array, "*batch 3 4"]:
+def quat_rate_matrix(
+    q: RealArrayLike, *, frame: str = "space", degrees: Flag = False
+) -> Float[Array, "*batch 3 4"]:
     r"""The quaternion's tangent Jacobian G with ω = G q̇, by autodiff of `quat_to_matrix`.
 
     Column k is vee(∂R/∂q_k Rᵀ) (space) or vee(Rᵀ ∂R/∂q_k) (body). For a unit
@@ -225,17 +258,21 @@ def quat_rate_matrix(q: RealArrayLike, *, frame: str = "space") -> Float[Array, 
 
     - `q`: quaternion, shape `(..., 4)`.
     - `frame`: `"space"` or `"body"`.
+    - `degrees`: whether ω is in degrees per unit time (q̇ has no angle unit):
+      `quat_rate_matrix(q, degrees=True) == quat_rate_matrix(q) * 180 / pi`.
 
     **Returns:**
 
     `G` of shape `(..., 3, 4)`.
     """
     frame = _check_frame("quat_rate_matrix", frame)
+    degrees = check_flag("quat_rate_matrix", "degrees", degrees)
     q = float_input("quat_rate_matrix", "q", q, (4,))
-    return _rate_matrix(quat_to_matrix, q, frame)
+    G = _rate_matrix(quat_to_matrix, q, frame)
+    return G / _PER_DEGREE if degrees else G
 
 
-def rotvec_jacobian(v: RealArrayLike) -> Float[Array, "*batch 9 3"]:
+def rotvec_jacobian(v: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 9 3"]:
     r"""Jacobian of `rotvec_to_matrix` (the exponential map) with respect to v, by autodiff.
 
     $$J_{3i + j,\, k} = \frac{\partial\, \exp(\hat v)_{ij}}{\partial v_k}.$$
@@ -246,16 +283,21 @@ def rotvec_jacobian(v: RealArrayLike) -> Float[Array, "*batch 9 3"]:
     **Arguments:**
 
     - `v`: rotation vector (axis times angle in radians), shape `(..., 3)`.
+    - `degrees`: whether |v| is in degrees; then J is per degree:
+      `rotvec_jacobian(v, degrees=True) == rotvec_jacobian(v * pi / 180) * pi / 180`.
 
     **Returns:**
 
     `J` of shape `(..., 9, 3)`.
     """
-    v = float_input("rotvec_jacobian", "v", v, (3,))
-    return _flat_jacobian(rotvec_to_matrix, v)
+    v, degrees = _radians("rotvec_jacobian", "v", v, (3,), degrees)
+    J = _flat_jacobian(rotvec_to_matrix, v)
+    return J * _PER_DEGREE if degrees else J
 
 
-def rotvec_rate_matrix(v: RealArrayLike, *, frame: str = "space") -> Float[Array, "*batch 3 3"]:
+def rotvec_rate_matrix(
+    v: RealArrayLike, *, frame: str = "space", degrees: Flag = False
+) -> Float[Array, "*batch 3 3"]:
     r"""The rotation vector's rate matrix, ω = E v̇, by autodiff of `rotvec_to_matrix`.
 
     Mathematically E_space = J_l(v) = `so3_left_jacobian(v)` and
@@ -267,13 +309,16 @@ def rotvec_rate_matrix(v: RealArrayLike, *, frame: str = "space") -> Float[Array
 
     - `v`: rotation vector, shape `(..., 3)`.
     - `frame`: `"space"` or `"body"`.
+    - `degrees`: whether |v| is in degrees; v̇ and ω are then in degrees per unit time,
+      so E is unchanged: `rotvec_rate_matrix(v, degrees=True) ==
+      rotvec_rate_matrix(v * pi / 180)`.
 
     **Returns:**
 
     `E` of shape `(..., 3, 3)`.
     """
     frame = _check_frame("rotvec_rate_matrix", frame)
-    v = float_input("rotvec_rate_matrix", "v", v, (3,))
+    v, _ = _radians("rotvec_rate_matrix", "v", v, (3,), degrees)
     return _rate_matrix(rotvec_to_matrix, v, frame)
 
 
@@ -344,15 +389,16 @@ def numerical_rank(J: RealArrayLike, *, rtol: Tolerance = None) -> Int[Array, "*
 # --------------------------------------------------------------------------------------
 
 
-def _so3_parts(fn: str, v):
-    v = float_input(fn, "v", v, (3,))
+def _so3_parts(fn: str, v, degrees):
+    # J maps tangent vectors to tangent vectors: in degrees on both sides, J is unchanged.
+    v, _ = _radians(fn, "v", v, (3,), degrees)
     S = skew(v)
     theta2 = jnp.sum(v * v, axis=-1)[..., None, None]
     eye = jnp.broadcast_to(jnp.eye(3, dtype=v.dtype), S.shape)
     return S, S @ S, theta2, eye
 
 
-def so3_left_jacobian(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
+def so3_left_jacobian(v: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
     r"""Left Jacobian of SO(3), J_l(v), in closed form.
 
     $$J_l(v) = I + \frac{1 - \cos\theta}{\theta^2} S_v
@@ -367,16 +413,19 @@ def so3_left_jacobian(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     **Arguments:**
 
     - `v`: rotation vector, shape `(..., 3)`.
+    - `degrees`: whether |v| is in degrees; J maps tangent vectors to tangent vectors,
+      both then in degrees, so it is unchanged:
+      `so3_left_jacobian(v, degrees=True) == so3_left_jacobian(v * pi / 180)`.
 
     **Returns:**
 
     `J_l` of shape `(..., 3, 3)`.
     """
-    S, S2, theta2, eye = _so3_parts("so3_left_jacobian", v)
+    S, S2, theta2, eye = _so3_parts("so3_left_jacobian", v, degrees)
     return eye + one_minus_cos_over_sq(theta2) * S + theta_minus_sin_over_cube(theta2) * S2
 
 
-def so3_right_jacobian(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
+def so3_right_jacobian(v: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
     r"""Right Jacobian of SO(3), J_r(v) = J_l(−v) = J_l(v)ᵀ, in closed form.
 
     $$J_r(v) = I - \frac{1 - \cos\theta}{\theta^2} S_v
@@ -388,16 +437,19 @@ def so3_right_jacobian(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     **Arguments:**
 
     - `v`: rotation vector, shape `(..., 3)`.
+    - `degrees`: whether |v| is in degrees; J maps tangent vectors to tangent vectors,
+      both then in degrees, so it is unchanged:
+      `so3_right_jacobian(v, degrees=True) == so3_right_jacobian(v * pi / 180)`.
 
     **Returns:**
 
     `J_r` of shape `(..., 3, 3)`.
     """
-    S, S2, theta2, eye = _so3_parts("so3_right_jacobian", v)
+    S, S2, theta2, eye = _so3_parts("so3_right_jacobian", v, degrees)
     return eye - one_minus_cos_over_sq(theta2) * S + theta_minus_sin_over_cube(theta2) * S2
 
 
-def so3_left_jacobian_inv(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
+def so3_left_jacobian_inv(v: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
     r"""Inverse of the left Jacobian of SO(3), in closed form.
 
     $$J_l^{-1}(v) = I - \tfrac12 S_v
@@ -412,16 +464,21 @@ def so3_left_jacobian_inv(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     **Arguments:**
 
     - `v`: rotation vector, shape `(..., 3)`, |v| < 2π.
+    - `degrees`: whether |v| is in degrees; J maps tangent vectors to tangent vectors,
+      both then in degrees, so it is unchanged:
+      `so3_left_jacobian_inv(v, degrees=True) == so3_left_jacobian_inv(v * pi / 180)`.
 
     **Returns:**
 
     `J_l⁻¹` of shape `(..., 3, 3)`.
     """
-    S, S2, theta2, eye = _so3_parts("so3_left_jacobian_inv", v)
+    S, S2, theta2, eye = _so3_parts("so3_left_jacobian_inv", v, degrees)
     return eye - 0.5 * S + half_cot_term(theta2) * S2
 
 
-def so3_right_jacobian_inv(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
+def so3_right_jacobian_inv(
+    v: RealArrayLike, *, degrees: Flag = False
+) -> Float[Array, "*batch 3 3"]:
     r"""Inverse of the right Jacobian of SO(3), J_r⁻¹(v) = J_l⁻¹(−v), in closed form.
 
     $$J_r^{-1}(v) = I + \tfrac12 S_v
@@ -433,10 +490,13 @@ def so3_right_jacobian_inv(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     **Arguments:**
 
     - `v`: rotation vector, shape `(..., 3)`, |v| < 2π.
+    - `degrees`: whether |v| is in degrees; J maps tangent vectors to tangent vectors,
+      both then in degrees, so it is unchanged:
+      `so3_right_jacobian_inv(v, degrees=True) == so3_right_jacobian_inv(v * pi / 180)`.
 
     **Returns:**
 
     `J_r⁻¹` of shape `(..., 3, 3)`.
     """
-    S, S2, theta2, eye = _so3_parts("so3_right_jacobian_inv", v)
+    S, S2, theta2, eye = _so3_parts("so3_right_jacobian_inv", v, degrees)
     return eye + 0.5 * S + half_cot_term(theta2) * S2

@@ -222,7 +222,22 @@ def matrix_to_axis_angle(
     return _quat_to_axis_angle(matrix_to_quat(R.astype(compute_dtype(R.dtype))), R.dtype, degrees)
 
 
-def rotvec_to_matrix(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
+def _rotvec_input(fn: str, v, degrees):
+    """The checked rotation vector in radians, and the dtype of the result; degrees are
+    converted in the compute dtype (float32 for half precision)."""
+    degrees = check_flag(fn, "degrees", degrees)
+    v = float_input(fn, "v", v, (3,))
+    dtype = v.dtype
+    if degrees:
+        v = jnp.deg2rad(v.astype(compute_dtype(dtype)))
+    return v, dtype
+
+
+def _rotvec_output(v, degrees: bool):
+    return jnp.rad2deg(v.astype(compute_dtype(v.dtype))) if degrees else v
+
+
+def rotvec_to_matrix(v: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
     r"""The exponential map: the rotation by $|v|$ about $v / |v|$.
 
     $$\exp(S_v) = I + \frac{\sin\theta}{\theta} S_v + \frac{1 - \cos\theta}{\theta^2} S_v^2,
@@ -238,20 +253,22 @@ def rotvec_to_matrix(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     **Arguments:**
 
     - `v`: rotation vectors, shape `(..., 3)`.
+    - `degrees`: whether $|v|$ is in degrees: `rotvec_to_matrix(v, degrees=True) ==
+      rotvec_to_matrix(v * pi / 180)`.
 
     **Returns:**
 
     Rotation matrices, shape `(..., 3, 3)`.
     """
-    v = float_input("rotvec_to_matrix", "v", v, (3,))
+    v, dtype = _rotvec_input("rotvec_to_matrix", v, degrees)
     # Through the unit quaternion (cos(θ/2), sin(θ/2)/θ v): the same matrix from one sincos
     # of the half angle, instead of sin θ and sin(θ/2). R = I + 2 w S_u + 2 S_u².
     # v is scaled by a power of two where θ² would overflow (see half_angle_terms_wide).
     w, k, (x, y, z) = half_angle_terms_wide(v)
-    return matrix_from_quat_parts(w, k * x, k * y, k * z, 2.0).astype(v.dtype)
+    return matrix_from_quat_parts(w, k * x, k * y, k * z, 2.0).astype(dtype)
 
 
-def rotvec_to_quat(v: RealArrayLike) -> Float[Array, "*batch 4"]:
+def rotvec_to_quat(v: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 4"]:
     r"""The canonical quaternion `(w, x, y, z)` of rotation vectors (exp on $S^3$).
 
     $$q = \Big(\cos\tfrac\theta2,\ \frac{\sin(\theta/2)}{\theta}\, v\Big), \qquad \theta = |v|,$$
@@ -263,16 +280,18 @@ def rotvec_to_quat(v: RealArrayLike) -> Float[Array, "*batch 4"]:
     **Arguments:**
 
     - `v`: rotation vectors, shape `(..., 3)`.
+    - `degrees`: whether $|v|$ is in degrees: `rotvec_to_quat(v, degrees=True) ==
+      rotvec_to_quat(v * pi / 180)`.
 
     **Returns:**
 
     Canonical unit quaternions, shape `(..., 4)`.
     """
-    v = float_input("rotvec_to_quat", "v", v, (3,))
-    return _canonical(_exp_unit(v)).astype(v.dtype)
+    v, dtype = _rotvec_input("rotvec_to_quat", v, degrees)
+    return _canonical(_exp_unit(v)).astype(dtype)
 
 
-def quat_to_rotvec(q: RealArrayLike) -> Float[Array, "*batch 3"]:
+def quat_to_rotvec(q: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3"]:
     r"""The rotation vector (log map) of quaternions `(w, x, y, z)`, with $|v| \in [0, \pi]$.
 
     With $q$ normalised and canonicalised ($w \ge 0$):
@@ -290,18 +309,21 @@ def quat_to_rotvec(q: RealArrayLike) -> Float[Array, "*batch 3"]:
     **Arguments:**
 
     - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
+    - `degrees`: whether to return $|v|$ in degrees (in $[0, 180]$):
+      `quat_to_rotvec(q, degrees=True) == quat_to_rotvec(q) * 180 / pi`.
 
     **Returns:**
 
     Rotation vectors, shape `(..., 3)`.
     """
+    degrees = check_flag("quat_to_rotvec", "degrees", degrees)
     q = float_input("quat_to_rotvec", "q", q, (4,))
     dtype = q.dtype
     q = _canonical(_normalize(q.astype(compute_dtype(dtype))))
-    return _log_unit(q, dtype).astype(dtype)
+    return _rotvec_output(_log_unit(q, dtype), degrees).astype(dtype)
 
 
-def matrix_to_rotvec(R: RealArrayLike) -> Float[Array, "*batch 3"]:
+def matrix_to_rotvec(R: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3"]:
     r"""The rotation vector (log map) of rotation matrices, with $|v| \in [0, \pi]$.
 
     `rotvec_to_matrix(matrix_to_rotvec(R)) == R`; at a half-turn (a rounded one included,
@@ -313,11 +335,15 @@ def matrix_to_rotvec(R: RealArrayLike) -> Float[Array, "*batch 3"]:
     **Arguments:**
 
     - `R`: rotation matrices, shape `(..., 3, 3)`.
+    - `degrees`: whether to return $|v|$ in degrees (in $[0, 180]$):
+      `matrix_to_rotvec(R, degrees=True) == matrix_to_rotvec(R) * 180 / pi`.
 
     **Returns:**
 
     Rotation vectors, shape `(..., 3)`.
     """
+    degrees = check_flag("matrix_to_rotvec", "degrees", degrees)
     R = float_input("matrix_to_rotvec", "R", R, (3, 3))
     dtype = R.dtype
-    return _log_unit(matrix_to_quat(R.astype(compute_dtype(dtype))), dtype).astype(dtype)
+    v = _log_unit(matrix_to_quat(R.astype(compute_dtype(dtype))), dtype)
+    return _rotvec_output(v, degrees).astype(dtype)

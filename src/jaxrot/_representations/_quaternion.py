@@ -8,9 +8,11 @@ from jax.typing import DTypeLike
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from .._numerics._checks import (
+    Flag,
     RealArrayLike,
     broadcast_batch,
     check_broadcast,
+    check_flag,
     check_shape,
     common_float,
     float_input,
@@ -619,7 +621,9 @@ def quat_random(
     return _canonical(_normalize(g))
 
 
-def quat_distance(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch"]:
+def quat_distance(
+    q: RealArrayLike, r: RealArrayLike, *, degrees: Flag = False
+) -> Float[Array, "*batch"]:
     r"""The geodesic angle between two rotations, in $[0, \pi]$.
 
     $$d(q, r) = 2 \operatorname{atan2}\big(|\operatorname{vec}(q^{-1} r)|,
@@ -632,20 +636,26 @@ def quat_distance(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch"]:
 
     - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
     - `r`: quaternions `(w, x, y, z)`, shape `(..., 4)`, broadcasting against `q`.
+    - `degrees`: whether to return degrees, in $[0, 180]$:
+      `quat_distance(q, r, degrees=True) == quat_distance(q, r) * 180 / pi`.
 
     **Returns:**
 
-    Angles in radians, shape `(...)`.
+    Angles in radians (degrees if `degrees`), shape `(...)`.
     """
+    degrees = check_flag("quat_distance", "degrees", degrees)
     q = _quat("quat_distance", "q", q)
     r = _quat("quat_distance", "r", r)
     q, r = broadcast_batch("quat_distance", ("q", "r"), (q, r), (1, 1))
     q, r = common_float(q, r)
     d = _hamilton(_conj(_normalize(q)), _normalize(r))
-    return 2.0 * safe_atan2(safe_norm(d[..., 1:]), jnp.abs(d[..., 0]))
+    theta = 2.0 * safe_atan2(safe_norm(d[..., 1:]), jnp.abs(d[..., 0]))
+    return jnp.rad2deg(theta) if degrees else theta
 
 
-def matrix_distance(R1: RealArrayLike, R2: RealArrayLike) -> Float[Array, "*batch"]:
+def matrix_distance(
+    R1: RealArrayLike, R2: RealArrayLike, *, degrees: Flag = False
+) -> Float[Array, "*batch"]:
     r"""The geodesic angle between two rotation matrices, in $[0, \pi]$.
 
     With $R = R_1^T R_2$: $\sin\theta = |\operatorname{vee}(R)|$ and
@@ -658,11 +668,14 @@ def matrix_distance(R1: RealArrayLike, R2: RealArrayLike) -> Float[Array, "*batc
 
     - `R1`: rotation matrices, shape `(..., 3, 3)`.
     - `R2`: rotation matrices, shape `(..., 3, 3)`, broadcasting against `R1`.
+    - `degrees`: whether to return degrees, in $[0, 180]$:
+      `matrix_distance(R1, R2, degrees=True) == matrix_distance(R1, R2) * 180 / pi`.
 
     **Returns:**
 
-    Angles in radians, shape `(...)`.
+    Angles in radians (degrees if `degrees`), shape `(...)`.
     """
+    degrees = check_flag("matrix_distance", "degrees", degrees)
     R1 = float_input("matrix_distance", "R1", R1, (3, 3))
     R2 = float_input("matrix_distance", "R2", R2, (3, 3))
     R1, R2 = broadcast_batch("matrix_distance", ("R1", "R2"), (R1, R2), (2, 2))
@@ -670,7 +683,8 @@ def matrix_distance(R1: RealArrayLike, R2: RealArrayLike) -> Float[Array, "*batc
     R = jnp.swapaxes(R1, -1, -2) @ R2
     s = vee(R)
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
-    return safe_atan2(safe_norm(s), c)
+    theta = safe_atan2(safe_norm(s), c)
+    return jnp.rad2deg(theta) if degrees else theta
 
 
 def quat_mean(q: RealArrayLike, weights: RealArrayLike | None = None) -> Float[Array, "*batch 4"]:

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Complex, Float
 
-from .._numerics._checks import ComplexArrayLike, RealArrayLike, float_input
+from .._numerics._checks import ComplexArrayLike, Flag, RealArrayLike, check_flag, float_input
 from .._numerics._trig import atan2, sincos
 
 
@@ -14,7 +14,13 @@ def _mat2(a, b, c, d):
     return jnp.stack([jnp.stack([a, b], -1), jnp.stack([c, d], -1)], -2)
 
 
-def so2_matrix(alpha: RealArrayLike) -> Float[Array, "*batch 2 2"]:
+def _alpha(fn: str, alpha, degrees):
+    degrees = check_flag(fn, "degrees", degrees)
+    alpha = float_input(fn, "alpha", alpha)
+    return jnp.deg2rad(alpha) if degrees else alpha
+
+
+def so2_matrix(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 2 2"]:
     r"""The plane rotation $R_\alpha$ (counter-clockwise by `alpha`, active: $x' = R_\alpha x$).
 
     $$R_\alpha = \begin{bmatrix} \cos\alpha & -\sin\alpha \\ \sin\alpha & \cos\alpha \end{bmatrix},
@@ -22,18 +28,19 @@ def so2_matrix(alpha: RealArrayLike) -> Float[Array, "*batch 2 2"]:
 
     **Arguments:**
 
-    - `alpha`: angles in radians, shape `(...)`.
+    - `alpha`: angles in radians (in degrees if `degrees`), shape `(...)`.
+    - `degrees`: whether `alpha` is in degrees.
 
     **Returns:**
 
     Matrices, shape `(..., 2, 2)`.
     """
-    alpha = float_input("so2_matrix", "alpha", alpha)
+    alpha = _alpha("so2_matrix", alpha, degrees)
     s, c = sincos(alpha)
     return _mat2(c, -s, s, c)
 
 
-def so2_angle(R: RealArrayLike) -> Float[Array, "*batch"]:
+def so2_angle(R: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch"]:
     r"""The angle of a plane rotation: `so2_angle(so2_matrix(a)) == a` for $a \in (-\pi, \pi]$.
 
     $$\alpha = \operatorname{atan2}(R_{21}, R_{11}).$$
@@ -41,18 +48,22 @@ def so2_angle(R: RealArrayLike) -> Float[Array, "*batch"]:
     **Arguments:**
 
     - `R`: rotation matrices, shape `(..., 2, 2)`.
+    - `degrees`: whether to return degrees, in $(-180, 180]$:
+      `so2_angle(R, degrees=True) == so2_angle(R) * 180 / pi`.
 
     **Returns:**
 
     Angles in $(-\pi, \pi]$, shape `(...)`.
     """
+    degrees = check_flag("so2_angle", "degrees", degrees)
     R = float_input("so2_angle", "R", R, (2, 2))
     a = atan2(R[..., 1, 0], R[..., 0, 0])
     # atan2(-0.0, -1) is -pi; the documented range is (-pi, pi].
-    return jnp.where(a == -jnp.pi, jnp.pi, a)
+    a = jnp.where(a == -jnp.pi, jnp.pi, a)
+    return jnp.rad2deg(a) if degrees else a
 
 
-def so2_reflection(alpha: RealArrayLike) -> Float[Array, "*batch 2 2"]:
+def so2_reflection(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 2 2"]:
     r"""The notes' reflection $T_\alpha$: orthogonal, but $\det T_\alpha = -1$.
 
     $$T_\alpha = \begin{bmatrix} \cos\alpha & \sin\alpha \\ \sin\alpha & -\cos\alpha \end{bmatrix}
@@ -62,13 +73,14 @@ def so2_reflection(alpha: RealArrayLike) -> Float[Array, "*batch 2 2"]:
 
     **Arguments:**
 
-    - `alpha`: angles in radians, shape `(...)`.
+    - `alpha`: angles in radians (in degrees if `degrees`), shape `(...)`.
+    - `degrees`: whether `alpha` is in degrees.
 
     **Returns:**
 
     Matrices, shape `(..., 2, 2)`.
     """
-    alpha = float_input("so2_reflection", "alpha", alpha)
+    alpha = _alpha("so2_reflection", alpha, degrees)
     s, c = sincos(alpha)
     return _mat2(c, s, s, -c)
 
