@@ -19,9 +19,10 @@ PUBLIC = sorted(jaxrot.__all__)
 FUNCTIONS = [n for n in PUBLIC if inspect.isfunction(getattr(jaxrot, n))]
 CLASSES = [n for n in PUBLIC if inspect.isclass(getattr(jaxrot, n))]
 
-# Options that the contract lets callers pass positionally (`euler_to_matrix(a, "zyx")`,
-# `dyadic(x, u)`, `quat_mean(q, w)`, `kabsch(src, dst, w)`, `quat_identity((3,), dtype)`).
-POSITIONAL_OPTIONS = {"seq", "u", "weights", "shape", "dtype"}
+# Parameters with a default that are arguments, not options (see
+# test_options_are_keyword_only): `dyadic(x, u)`, `quat_mean(q, w)`, `kabsch(src, dst, w)`,
+# `quat_random(key, (3,))`, `euler_to_matrix(a, "zyx")`.
+POSITIONAL_OPTIONS = {"seq", "u", "weights", "shape"}
 # Required parameters that are not arrays (so need no jaxtyping annotation).
 NON_ARRAY_PARAMETERS = {"key", "rotation", "so3"}
 JAXTYPING = re.compile(r"\b(Float|Shaped|Bool|Int|Integer|UInt|Real|Num|Inexact|Complex|Key)\[")
@@ -77,6 +78,15 @@ def test_class_docstring(name):
 
 @pytest.mark.parametrize("name", FUNCTIONS)
 def test_options_are_keyword_only(name):
+    """Every option is keyword-only. The rule: a parameter is an *argument* (positional)
+    when the result is a function of its value as data, and an *option* (keyword-only)
+    when it steers how the result is computed or reported. Arguments are the arrays (`q`,
+    `R`, `angles`, slerp's `t`), also when they have a neutral default: `u` of `dyadic`
+    (default `x`) and `weights` (default uniform); the batch `shape` of `quat_identity`
+    and `quat_random` (what is made, as in `jnp.zeros(shape)`); and the convention `seq`,
+    read as part of the call (`euler_to_matrix(a, "zyx")`, as in SciPy). Options are the
+    rest: units (`degrees`), `dtype`, `frame`, tolerances (`atol`, `rtol`), flags
+    (`center`, `with_scale`, ...), and the fit's `loss`, `solver` and friends."""
     sig = inspect.signature(getattr(jaxrot, name))
     for p in sig.parameters.values():
         assert p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD), f"{name}(*{p.name})"

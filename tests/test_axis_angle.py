@@ -289,3 +289,25 @@ def test_one_axis_many_angles():
     R = jaxrot.axis_angle_to_matrix(np.array([0.0, 0.0, 2.0]), a)
     assert R.shape == (N_REF, 3, 3)
     assert_close(R, jaxrot.rz(a), 1e-14, "axis z = rz")
+
+
+def test_rotvec_degrees_option():
+    """|v| in degrees: f(v, degrees=True) == f(v * pi / 180) for the exponential maps, and
+    the log maps return the radians times 180 / pi (|v| in [0, 180])."""
+    v = np.array([[30.0, -60.0, 100.0], [0.0, 0.0, 0.0], [179.0, 0.0, 1.0], [0, 0, 90.0]])
+    for fn in (jaxrot.rotvec_to_matrix, jaxrot.rotvec_to_quat):
+        assert_close(fn(v, degrees=True), fn(np.deg2rad(v)), 1e-15, fn.__name__)
+    q = jaxrot.rotvec_to_quat(v, degrees=True)
+    assert_close(jaxrot.quat_to_rotvec(q, degrees=True), v, 1e-10, "quat round trip")
+    R = jaxrot.rotvec_to_matrix(v, degrees=True)
+    assert_close(jaxrot.matrix_to_rotvec(R, degrees=True), v, 1e-10, "matrix round trip")
+    assert_close(
+        jaxrot.rotvec_to_matrix(v[3], degrees=True),
+        jaxrot.rz(90.0, degrees=True),
+        1e-15,
+        "90 degrees about z",
+    )
+    # Half precision: the conversion runs in float32, the result is float16.
+    h = jaxrot.rotvec_to_matrix(v.astype(np.float16), degrees=True)
+    assert h.dtype == np.float16
+    assert_close(h, jaxrot.rotvec_to_matrix(np.deg2rad(v)), 2e-3, "float16")

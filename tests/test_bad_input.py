@@ -410,6 +410,25 @@ FLAG_CASES = [
     ("ry", (0.3,), "degrees"),
     ("rz", (0.3,), "degrees"),
     ("identify_euler_convention", (M3, V3), "degrees"),
+    ("so2_matrix", (0.3,), "degrees"),
+    ("so2_angle", (M2,), "degrees"),
+    ("so2_reflection", (0.3,), "degrees"),
+    ("quat_distance", (V4, V4), "degrees"),
+    ("matrix_distance", (M3, M3), "degrees"),
+    ("rotvec_to_matrix", (V3,), "degrees"),
+    ("matrix_to_rotvec", (M3,), "degrees"),
+    ("rotvec_to_quat", (V3,), "degrees"),
+    ("quat_to_rotvec", (V4,), "degrees"),
+    ("euler_jacobian", (V3,), "degrees"),
+    ("euler_rate_matrix", (V3,), "degrees"),
+    ("gimbal_lock_margin", (V3,), "degrees"),
+    ("quat_rate_matrix", (V4,), "degrees"),
+    ("rotvec_jacobian", (V3,), "degrees"),
+    ("rotvec_rate_matrix", (V3,), "degrees"),
+    ("so3_left_jacobian", (V3,), "degrees"),
+    ("so3_right_jacobian", (V3,), "degrees"),
+    ("so3_left_jacobian_inv", (V3,), "degrees"),
+    ("so3_right_jacobian_inv", (V3,), "degrees"),
     ("kabsch", (P, P), "center"),
     ("horn", (P, P), "center"),
     ("umeyama", (P, P), "with_scale"),
@@ -437,6 +456,17 @@ TOLERANCE_CASES = [
     ("fit_rotation", (P, P), "atol"),
     ("identify_euler_convention", (M3, V3), "atol"),
 ]
+
+
+def test_every_flag_option_is_registered():
+    have = {
+        (name, p.name)
+        for name in jaxrot.__all__
+        if callable(getattr(jaxrot, name)) and not isinstance(getattr(jaxrot, name), type)
+        for p in inspect.signature(getattr(jaxrot, name)).parameters.values()
+        if isinstance(p.default, bool)
+    }
+    assert have == {(n, o) for n, _, o in FLAG_CASES}
 
 
 def test_every_tolerance_option_is_registered():

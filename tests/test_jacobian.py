@@ -559,3 +559,50 @@ def test_batch_shapes_jit_vmap_and_dtypes():
     assert shape(singular_values, jax.ShapeDtypeStruct((4, 9, 3), f32)) == ((4, 3), f32)
     for f in (so3_left_jacobian, so3_right_jacobian, so3_left_jacobian_inv, so3_right_jacobian_inv):
         assert shape(f, x3) == ((3, 2, 3, 3), f32)
+
+
+# --------------------------------------------------------------------------------------
+# degrees=True: angles, rates and ω in degrees
+# --------------------------------------------------------------------------------------
+
+PER_DEGREE = np.pi / 180
+# Euler angles in degrees, one at gimbal lock of "xyz"; rotation vectors in degrees.
+ANGLES_DEG = np.array([[30.0, 80.0, -120.0], [10.0, 90.0, 45.0], [0.0, 0.0, 0.0]])
+ROTVECS_DEG = np.array([[30.0, -60.0, 100.0], [0.0, 0.0, 0.0], [179.0, 0.0, 1.0]])
+# name -> (inputs in degrees, the factor: f(x, degrees=True) == f(x * pi / 180) * factor)
+DEGREE_CASES = {
+    "euler_jacobian": (ANGLES_DEG, PER_DEGREE),  # ∂vec(R)/∂θ per degree
+    "euler_rate_matrix": (ANGLES_DEG, 1.0),  # θ̇ and ω both in degrees: E unchanged
+    "gimbal_lock_margin": (ANGLES_DEG, 1.0),
+    "rotvec_jacobian": (ROTVECS_DEG, PER_DEGREE),
+    "rotvec_rate_matrix": (ROTVECS_DEG, 1.0),
+    "so3_left_jacobian": (ROTVECS_DEG, 1.0),
+    "so3_right_jacobian": (ROTVECS_DEG, 1.0),
+    "so3_left_jacobian_inv": (ROTVECS_DEG, 1.0),
+    "so3_right_jacobian_inv": (ROTVECS_DEG, 1.0),
+}
+
+
+@pytest.mark.parametrize("name", list(DEGREE_CASES))
+def test_degrees_option(name):
+    fn = getattr(jaxrot, name)
+    x, factor = DEGREE_CASES[name]
+    got = fn(x, degrees=True)
+    assert_close(got, np.asarray(fn(np.deg2rad(x))) * factor, 1e-13, name)
+    assert_close(fn(x, degrees=False), fn(x), 0.0, name)
+
+
+def test_degrees_rate_matrices_give_omega_in_degrees():
+    # ω = E θ̇ with θ̇ in deg/s is the angular velocity in deg/s: the finite difference of
+    # R along θ(t) = θ0 + t θ̇, in degrees throughout.
+    a, rate = ANGLES_DEG[0], np.array([3.0, -2.0, 5.0])  # deg, deg/s
+    h = 1e-6
+    R = lambda t: np.asarray(jaxrot.euler_to_matrix(a + t * rate, degrees=True))
+    dR = (R(h) - R(-h)) / (2 * h)
+    omega_rad = np.asarray(jaxrot.vee(dR @ R(0.0).T))  # rad/s
+    E = np.asarray(jaxrot.euler_rate_matrix(a, degrees=True))
+    assert_close(E @ rate, np.rad2deg(omega_rad), 1e-6, "ω in deg/s")
+    # q̇ has no unit; ω = G q̇ in deg/s is the radian one times 180/π.
+    q = np.array([0.9, 0.1, -0.3, 0.2])
+    G = jaxrot.quat_rate_matrix(q, degrees=True, frame="body")
+    assert_close(G, np.asarray(jaxrot.quat_rate_matrix(q, frame="body")) / PER_DEGREE, 1e-12)

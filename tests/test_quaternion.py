@@ -397,3 +397,21 @@ def test_quat_mean_vs_scipy(dtype):
 def test_int_quaternion_promotes(fn):
     out = fn(np.array([1, 0, 0, 0]))
     assert out.dtype == jnp.result_type(float)
+
+
+def test_distances_in_degrees():
+    """quat_distance / matrix_distance(..., degrees=True) == the radians times 180 / pi."""
+    q = np.asarray(jaxrot.quat_random(jax.random.key(5), (50,)))
+    r = np.asarray(jaxrot.quat_random(jax.random.key(6), (50,)))
+    d = np.asarray(jaxrot.quat_distance(q, r))
+    assert_close(jaxrot.quat_distance(q, r, degrees=True), np.rad2deg(d), 1e-12, "quat")
+    R1, R2 = jaxrot.quat_to_matrix(q), jaxrot.quat_to_matrix(r)
+    assert_close(jaxrot.matrix_distance(R1, R2, degrees=True), np.rad2deg(d), 1e-9, "matrix")
+    # A 90° turn about z is 90 degrees away from the identity.
+    one = jaxrot.quat_identity()
+    assert_close(
+        jaxrot.quat_distance(one, jaxrot.rotvec_to_quat([0, 0, 90], degrees=True), degrees=True),
+        90.0,
+        1e-12,
+        "90 degrees",
+    )

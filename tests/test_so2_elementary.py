@@ -210,3 +210,16 @@ def test_elementary_int_input_promotes():
     R = jaxrot.rx(1)
     assert R.dtype == jnp.result_type(float)
     assert_close(R, _notes_r1(np.array(1.0)), 1e-14, "int angle")
+
+
+def test_so2_degrees_option():
+    """so2_matrix/so2_reflection(a, degrees=True) == f(a * pi / 180); so2_angle(R,
+    degrees=True) == so2_angle(R) * 180 / pi, in (-180, 180]."""
+    a = np.array([-179.0, -90.0, 0.0, 30.0, 90.0, 180.0])
+    for fn in (jaxrot.so2_matrix, jaxrot.so2_reflection):
+        assert_close(fn(a, degrees=True), fn(np.deg2rad(a)), 1e-15, fn.__name__)
+    R = jaxrot.so2_matrix(a, degrees=True)
+    assert_close(jaxrot.so2_angle(R, degrees=True), a, 1e-12, "round trip in degrees")
+    assert_close(
+        jaxrot.so2_angle(R, degrees=True), np.rad2deg(np.asarray(jaxrot.so2_angle(R))), 1e-12
+    )
