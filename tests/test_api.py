@@ -11,6 +11,7 @@ import re
 import types
 
 import jaxtyping
+import numpy as np
 import pytest
 
 import jaxrot
@@ -128,6 +129,27 @@ def test_jaxtyping_annotations(name):
     assert ret is not sig.empty, f"{name}: no return annotation"
     ret = ret if isinstance(ret, str) else repr(ret)
     assert JAXTYPING.search(ret) or ret in RETURN_CLASSES, f"{name}: returns `{ret}`"
+
+
+def test_annotations_accept_documented_inputs():
+    """Under the hook: broadcasting batches, lists, Python ints, real input to
+    `so2_from_complex`, NumPy bools and float32 tolerances all pass the annotations."""
+    q5, q = np.tile([1.0, 0.0, 0.0, 0.0], (5, 1)), np.array([0.0, 1.0, 0.0, 0.0])
+    assert jaxrot.quat_multiply(q5, q).shape == (5, 4)
+    assert jaxrot.quat_multiply(q, q5).shape == (5, 4)
+    assert jaxrot.quat_rotate(q5[:, None], np.ones((3, 3))).shape == (5, 3, 3)
+    assert jaxrot.quat_slerp(q5, q, np.linspace(0, 1, 5)).shape == (5, 4)
+    assert jaxrot.quat_slerp(q, q, 0.5).shape == (4,)
+    assert jaxrot.axis_angle_to_matrix([0, 0, 1], np.zeros((2, 3))).shape == (2, 3, 3, 3)
+    assert jaxrot.quat_to_matrix([1, 0, 0, 0]).shape == (3, 3)
+    assert jaxrot.quat_to_matrix((1.0, 0.0, 0.0, 0.0)).shape == (3, 3)
+    assert jaxrot.euler_to_matrix([[1, 2, 3]], "zyx").shape == (1, 3, 3)
+    assert jaxrot.rx(1).shape == (3, 3) and jaxrot.rx(np.int64(1)).shape == (3, 3)
+    assert jaxrot.so2_from_complex(np.array([1.0, 2.0])).shape == (2, 2, 2)
+    assert jaxrot.so2_from_complex(1j).shape == (2, 2)
+    assert jaxrot.rz(90, degrees=np.bool_(True)).shape == (3, 3)
+    assert jaxrot.is_rotation(np.eye(3), atol=np.float32(1e-3))
+    assert jaxrot.quat_identity(3, dtype=np.float32).shape == (3, 4)
 
 
 # Returns that are not arrays: result classes and other libraries' objects.

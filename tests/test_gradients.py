@@ -412,7 +412,7 @@ def _case_jacobians(fns, X, Xr):
     res = {"fwd": jax.vmap(jax.jacfwd(g))(X), "rev": jax.vmap(jax.jacrev(g))(X)}
     if Xr is not None:
         n = Xr.shape[-1]
-        steps = FD_STEP * jnp.eye(n, dtype=Xr.dtype)
+        steps = FD_STEP * jnp.eye(n, dtype=Xr.dtype)[None]  # (1, n, n): explicit rank
         both = jnp.concatenate([(Xr[:, None, :] + steps), (Xr[:, None, :] - steps)])
         Y = jax.vmap(g)(both.reshape(-1, n)).reshape(2, len(Xr), n, -1)
         res["fd"] = jnp.swapaxes((Y[0] - Y[1]) / (2 * FD_STEP), -1, -2)
