@@ -770,7 +770,7 @@ def _protect_negative_numbers(argv: list[str]) -> list[str]:
     return [" " + a if _NEGATIVE_NUMBER.match(a) else a for a in argv]
 
 
-def _one_line(message: str) -> str:
+def _one_line(message: object) -> str:
     return " ".join(str(message).split())
 
 
