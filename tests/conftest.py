@@ -1,8 +1,10 @@
-"""pytest configuration: float64 on for the suite, and the shared fixtures.
+"""pytest configuration: float64 on for the suite, no implicit rank promotion, and the
+shared fixtures.
 
 JAX is not imported here: the xdist controller process only collects and schedules, and
-importing JAX there would cost every run about 200 MB. Workers get float64 from the
-environment variable, read when the first test module imports JAX.
+importing JAX there would cost every run about 200 MB. Workers get float64 and the
+rank-promotion rule from environment variables, read when the first test module imports
+JAX.
 """
 
 import ctypes
@@ -16,6 +18,9 @@ import pytest
 from ._params import BATCH_SHAPES, DTYPES
 
 os.environ["JAX_ENABLE_X64"] = "1"
+# The library promises no implicit rank promotion: broadcasting between arrays of
+# different ranks raises, so every such broadcast in jaxrot and in the tests is explicit.
+os.environ["JAX_NUMPY_RANK_PROMOTION"] = "raise"
 
 
 @pytest.fixture(params=DTYPES, ids=lambda d: np.dtype(d).name)

@@ -10,6 +10,8 @@ import pathlib
 import re
 import types
 
+import jaxtyping
+import numpy as np
 import pytest
 
 import jaxrot
@@ -18,9 +20,10 @@ PUBLIC = sorted(jaxrot.__all__)
 FUNCTIONS = [n for n in PUBLIC if inspect.isfunction(getattr(jaxrot, n))]
 CLASSES = [n for n in PUBLIC if inspect.isclass(getattr(jaxrot, n))]
 
-# Options that the contract lets callers pass positionally (`euler_to_matrix(a, "zyx")`,
-# `dyadic(x, u)`, `quat_mean(q, w)`, `kabsch(src, dst, w)`, `quat_identity((3,), dtype)`).
-POSITIONAL_OPTIONS = {"seq", "u", "weights", "shape", "dtype"}
+# Parameters with a default that are arguments, not options (see
+# test_options_are_keyword_only): `dyadic(x, u)`, `quat_mean(q, w)`, `kabsch(src, dst, w)`,
+# `quat_random(key, (3,))`, `euler_to_matrix(a, "zyx")`.
+POSITIONAL_OPTIONS = {"seq", "u", "weights", "shape"}
 # Required parameters that are not arrays (so need no jaxtyping annotation).
 NON_ARRAY_PARAMETERS = {"key", "rotation", "so3"}
 JAXTYPING = re.compile(r"\b(Float|Shaped|Bool|Int|Integer|UInt|Real|Num|Inexact|Complex|Key)\[")
@@ -76,6 +79,15 @@ def test_class_docstring(name):
 
 @pytest.mark.parametrize("name", FUNCTIONS)
 def test_options_are_keyword_only(name):
+    """Every option is keyword-only. The rule: a parameter is an *argument* (positional)
+    when the result is a function of its value as data, and an *option* (keyword-only)
+    when it steers how the result is computed or reported. Arguments are the arrays (`q`,
+    `R`, `angles`, slerp's `t`), also when they have a neutral default: `u` of `dyadic`
+    (default `x`) and `weights` (default uniform); the batch `shape` of `quat_identity`
+    and `quat_random` (what is made, as in `jnp.zeros(shape)`); and the convention `seq`,
+    read as part of the call (`euler_to_matrix(a, "zyx")`, as in SciPy). Options are the
+    rest: units (`degrees`), `dtype`, `frame`, tolerances (`atol`, `rtol`), flags
+    (`center`, `with_scale`, ...), and the fit's `loss`, `solver` and friends."""
     sig = inspect.signature(getattr(jaxrot, name))
     for p in sig.parameters.values():
         assert p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD), f"{name}(*{p.name})"
@@ -83,16 +95,78 @@ def test_options_are_keyword_only(name):
             assert p.kind == p.KEYWORD_ONLY, f"{name}: option `{p.name}` must be keyword-only"
 
 
+# The input annotations of the array arguments (see docs/api.md): the container type only,
+# so that our own dtype and shape checks give the error (fitting keeps jaxtyping shapes).
+ARRAY_INPUTS = {"RealArrayLike", "RealArrayLike | None", "ComplexArrayLike"}
+STRING_OPTIONS = {"seq", "frame", "loss"}
+
+
 @pytest.mark.parametrize("name", FUNCTIONS)
 def test_jaxtyping_annotations(name):
-    sig = inspect.signature(getattr(jaxrot, name))
+    """Array arguments are `RealArrayLike` (or jaxtyping), flags `Flag`, tolerances
+    `Tolerance`; returns are jaxtyping types with their shapes. The suite runs under the
+    jaxtyping import hook (`test_import_hook_is_active`), so these are all checked."""
+    fn = getattr(jaxrot, name)
+    sig = inspect.signature(fn)
     for p in sig.parameters.values():
-        if p.kind == p.KEYWORD_ONLY or p.name in POSITIONAL_OPTIONS | NON_ARRAY_PARAMETERS:
-            continue
         ann = p.annotation if isinstance(p.annotation, str) else repr(p.annotation)
         assert p.annotation is not p.empty, f"{name}: `{p.name}` has no annotation"
-        assert JAXTYPING.search(ann), f"{name}: `{p.name}: {ann}` is not a jaxtyping annotation"
-    assert sig.return_annotation is not sig.empty, f"{name}: no return annotation"
+        if p.name in NON_ARRAY_PARAMETERS:
+            continue
+        if isinstance(p.default, bool):
+            if not fn.__module__.startswith("jaxrot._fitting"):
+                assert ann == "Flag", f"{name}: flag `{p.name}: {ann}` is not `Flag`"
+        elif p.name in ("atol", "rtol"):
+            if not fn.__module__.startswith("jaxrot._fitting"):
+                assert ann == "Tolerance", f"{name}: `{p.name}: {ann}` is not `Tolerance`"
+        elif p.name in STRING_OPTIONS:
+            assert "str" in ann, f"{name}: `{p.name}: {ann}`"
+        elif p.kind != p.KEYWORD_ONLY and p.name not in POSITIONAL_OPTIONS - {"u", "weights"}:
+            assert ann in ARRAY_INPUTS or JAXTYPING.search(ann), (
+                f"{name}: `{p.name}: {ann}` is neither an array input alias nor jaxtyping"
+            )
+    ret = sig.return_annotation
+    assert ret is not sig.empty, f"{name}: no return annotation"
+    ret = ret if isinstance(ret, str) else repr(ret)
+    assert JAXTYPING.search(ret) or ret in RETURN_CLASSES, f"{name}: returns `{ret}`"
+
+
+def test_annotations_accept_documented_inputs():
+    """Under the hook: broadcasting batches, lists, Python ints, real input to
+    `so2_from_complex`, NumPy bools and float32 tolerances all pass the annotations."""
+    q5, q = np.tile([1.0, 0.0, 0.0, 0.0], (5, 1)), np.array([0.0, 1.0, 0.0, 0.0])
+    assert jaxrot.quat_multiply(q5, q).shape == (5, 4)
+    assert jaxrot.quat_multiply(q, q5).shape == (5, 4)
+    assert jaxrot.quat_rotate(q5[:, None], np.ones((3, 3))).shape == (5, 3, 3)
+    assert jaxrot.quat_slerp(q5, q, np.linspace(0, 1, 5)).shape == (5, 4)
+    assert jaxrot.quat_slerp(q, q, 0.5).shape == (4,)
+    assert jaxrot.axis_angle_to_matrix([0, 0, 1], np.zeros((2, 3))).shape == (2, 3, 3, 3)
+    assert jaxrot.quat_to_matrix([1, 0, 0, 0]).shape == (3, 3)
+    assert jaxrot.quat_to_matrix((1.0, 0.0, 0.0, 0.0)).shape == (3, 3)
+    assert jaxrot.euler_to_matrix([[1, 2, 3]], "zyx").shape == (1, 3, 3)
+    assert jaxrot.rx(1).shape == (3, 3) and jaxrot.rx(np.int64(1)).shape == (3, 3)
+    assert jaxrot.so2_from_complex(np.array([1.0, 2.0])).shape == (2, 2, 2)
+    assert jaxrot.so2_from_complex(1j).shape == (2, 2)
+    assert jaxrot.rz(90, degrees=np.bool_(True)).shape == (3, 3)
+    assert jaxrot.is_rotation(np.eye(3), atol=np.float32(1e-3))
+    assert jaxrot.quat_identity(3, dtype=np.float32).shape == (3, 4)
+
+
+# Returns that are not arrays: result classes and other libraries' objects.
+RETURN_CLASSES = {"EulerIdentification", "Rotation", "jaxlie.SO3", "FitResult"}
+
+
+def test_import_hook_is_active():
+    """The suite runs every jaxrot function through jaxtyping + beartype (pyproject's
+    `--jaxtyping-packages`): a string angle is rejected by the annotation check, before
+    our own conversion, and the public functions are wrapped."""
+    with pytest.raises(jaxtyping.TypeCheckError, match=r"parameter 'angle'"):
+        jaxrot.rx("a")
+    for n in FUNCTIONS:
+        fn = getattr(jaxrot, n)
+        assert inspect.unwrap(fn) is not fn, f"{n} is not wrapped by the import hook"
+    # A return annotation is checked too: a wrong trailing shape would fail here.
+    assert jaxrot.quat_to_matrix([1, 0, 0, 0]).shape == (3, 3)
 
 
 def test_api_reference_lists_everything():

@@ -4,9 +4,19 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
+from jax.typing import DTypeLike
+from jaxtyping import Array, Float, PRNGKeyArray
 
-from .._numerics._checks import check_broadcast, check_shape, common_float, float_input
+from .._numerics._checks import (
+    Flag,
+    RealArrayLike,
+    broadcast_batch,
+    check_broadcast,
+    check_flag,
+    check_shape,
+    common_float,
+    float_input,
+)
 from .._numerics._safe import (
     atan_ratio,
     half_angle_terms,
@@ -61,7 +71,7 @@ def _hamilton_flips(q, r):
     i_r = jnp.flip(pairs, -1).reshape(batch + (4,))
     j_r = jnp.flip(pairs, -2).reshape(batch + (4,))
     k_r = jnp.flip(r, -1)
-    si, sj, sk = (jnp.asarray(s, r.dtype) for s in _UNIT_PRODUCT_SIGNS)
+    si, sj, sk = (jnp.broadcast_to(jnp.asarray(s, r.dtype), r.shape) for s in _UNIT_PRODUCT_SIGNS)
     # Paired as (q0 r + q3 k r) + (q1 i r + q2 j r), so that the terms of q q* and q* q
     # cancel exactly, as in the component form (unless XLA fuses a pair into an FMA).
     return (q[..., :1] * r + q[..., 3:] * (sk * k_r)) + (
@@ -85,7 +95,7 @@ def _product_jvp(primals, tangents):
 
 
 def _conj(q):
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
+    return q * jnp.broadcast_to(jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype), q.shape)
 
 
 def _normalize(q):
@@ -113,9 +123,7 @@ def _canonical(q):
     return q * s[..., None]
 
 
-def quat_multiply(
-    q: Float[ArrayLike, "*batch 4"], r: Float[ArrayLike, "*batch 4"]
-) -> Float[Array, "*batch 4"]:
+def quat_multiply(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The Hamilton product $q \cdot r$ of quaternions `(w, x, y, z)`.
 
     $$q \cdot r = \begin{bmatrix} q_0 r_0 - \mathbf q^T \mathbf r \\
@@ -137,12 +145,12 @@ def quat_multiply(
     """
     q = _quat("quat_multiply", "q", q)
     r = _quat("quat_multiply", "r", r)
-    check_broadcast("quat_multiply", ("q", "r"), q.shape[:-1], r.shape[:-1])
+    q, r = broadcast_batch("quat_multiply", ("q", "r"), (q, r), (1, 1))
     q, r = common_float(q, r)
     return _product(q, r)
 
 
-def quat_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_conjugate(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The conjugate $q^* = (q_0, -\mathbf q)$ of quaternions `(w, x, y, z)`.
 
     $(r q)^* = q^* r^*$, and for unit $q$, $q^* = q^{-1}$ is the inverse rotation.
@@ -158,7 +166,7 @@ def quat_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return _conj(_quat("quat_conjugate", "q", q))
 
 
-def quat_norm(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch"]:
+def quat_norm(q: RealArrayLike) -> Float[Array, "*batch"]:
     r"""The norm $|q| = \sqrt{q_0^2 + q_1^2 + q_2^2 + q_3^2}$ of quaternions `(w, x, y, z)`.
 
     Its gradient at $q = 0$ is 0 rather than NaN. `q` is scaled by a power of two before
@@ -178,7 +186,7 @@ def quat_norm(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch"]:
     return (safe_sqrt(n2) * p_inv).astype(q.dtype)
 
 
-def quat_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_normalize(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The unit quaternion $q / |q|$, the same rotation as $q$ ($q \cong s q$ for $s \ne 0$).
 
     `quat_normalize(s * q) == sign(s) * quat_normalize(q)` for every $s \ne 0$ with $s q$
@@ -198,7 +206,7 @@ def quat_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return _normalize(_quat("quat_normalize", "q", q))
 
 
-def quat_inverse(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_inverse(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The inverse $q^{-1} = q^* / |q|^2$, so that $q q^{-1} = q^{-1} q = 1$.
 
     $(r q)^{-1} = q^{-1} r^{-1}$. `q` is scaled by a power of two before squaring, so the
@@ -225,13 +233,16 @@ def quat_inverse(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return jnp.stack(inv, -1).astype(q.dtype)
 
 
-def quat_identity(shape: tuple[int, ...] = (), dtype=None) -> Float[Array, "*shape 4"]:
+def quat_identity(
+    shape: int | tuple[int, ...] = (), *, dtype: DTypeLike | None = None
+) -> Float[Array, "*shape 4"]:
     r"""The identity rotation $1 = (1, 0, 0, 0)$ in `(w, x, y, z)` order.
 
     **Arguments:**
 
-    - `shape`: batch shape.
-    - `dtype`: float dtype; defaults to JAX's default float (float32, or float64 with x64).
+    - `shape`: batch shape (an int `n` is `(n,)`).
+    - `dtype`: float dtype (keyword-only); defaults to JAX's default float (float32, or
+      float64 with x64).
 
     **Returns:**
 
@@ -244,7 +255,7 @@ def quat_identity(shape: tuple[int, ...] = (), dtype=None) -> Float[Array, "*sha
     return one.at[..., 0].set(1)
 
 
-def quat_left_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 4"]:
+def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
     r"""The notes' $T_q$: left multiplication by $q$ as a matrix, $q \cdot r = T_q\, r$.
 
     $$T_q = \begin{bmatrix} q_0 & -\mathbf q^T \\ \mathbf q & q_0 I + S_{\mathbf q} \end{bmatrix}
@@ -271,7 +282,7 @@ def quat_left_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 
     )
 
 
-def quat_right_matrix(r: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4 4"]:
+def quat_right_matrix(r: RealArrayLike) -> Float[Array, "*batch 4 4"]:
     r"""The notes' $\hat T_r$: right multiplication by $r$ as a matrix, $q \cdot r = \hat T_r\, q$.
 
     $$\hat T_r = \begin{bmatrix} r_0 & -\mathbf r^T \\ \mathbf r & r_0 I - S_{\mathbf r}
@@ -298,9 +309,7 @@ def quat_right_matrix(r: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4
     )
 
 
-def quat_rotate(
-    q: Float[ArrayLike, "*batch 4"], v: Float[ArrayLike, "*batch 3"]
-) -> Float[Array, "*batch 3"]:
+def quat_rotate(q: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batch 3"]:
     r"""Rotate vectors by quaternions: the vector part of $q\, p\, q^{-1}$ with $p = (0, v)$.
 
     $$q\, p\, q^{-1} = (0,\ R(q)\, v), \qquad
@@ -327,7 +336,7 @@ def quat_rotate(
     """
     q = _quat("quat_rotate", "q", q)
     v = float_input("quat_rotate", "v", v, (3,))
-    check_broadcast("quat_rotate", ("q", "v"), q.shape[:-1], v.shape[:-1])
+    q, v = broadcast_batch("quat_rotate", ("q", "v"), (q, v), (1, 1))
     q, v = common_float(q, v)
     dtype = q.dtype
     v = v.astype(compute_dtype(dtype))
@@ -362,7 +371,7 @@ def matrix_from_quat_parts(w, x, y, z, s):
     )
 
 
-def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"]:
+def quat_to_matrix(q: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""The rotation matrix of quaternions `(w, x, y, z)` (the notes' matrix form).
 
     $$R(q) = \frac{1}{|q|^2}\left\{\mathbf q \mathbf q^T + (q_0 I + S_{\mathbf q})^2\right\}
@@ -392,7 +401,7 @@ def quat_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"
     return matrix_from_quat_parts(w, x, y, z, s).astype(q.dtype)
 
 
-def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"]:
+def matrix_to_quat(R: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The canonical unit quaternion `(w, x, y, z)` of rotation matrices.
 
     `quat_to_matrix(matrix_to_quat(R)) == R` for $R \in SO(3)$, and the result is
@@ -439,7 +448,7 @@ def matrix_to_quat(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"
     return _canonical(v / jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True)))
 
 
-def quat_canonicalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_canonicalize(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""Pick the canonical sign of quaternions `(w, x, y, z)`: $w > 0$, or, when $w = 0$,
     the first non-zero component positive.
 
@@ -457,7 +466,7 @@ def quat_canonicalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4
     return _canonical(_quat("quat_canonicalize", "q", q))
 
 
-def quat_to_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_to_xyzw(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""Reorder scalar-first `(w, x, y, z)` into scalar-last `(x, y, z, w)` (SciPy, ROS).
 
     `quat_from_xyzw(quat_to_xyzw(q)) == q`.
@@ -474,7 +483,7 @@ def quat_to_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
     return jnp.concatenate([q[..., 1:], q[..., :1]], -1)
 
 
-def quat_from_xyzw(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_from_xyzw(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""Reorder scalar-last `(x, y, z, w)` (SciPy, ROS) into scalar-first `(w, x, y, z)`.
 
     `quat_from_xyzw([x, y, z, w]) == [w, x, y, z]`, so `quat_from_xyzw(Rotation.as_quat())`
@@ -525,9 +534,9 @@ def _exp_unit(v):
 
 
 def quat_slerp(
-    q0: Float[ArrayLike, "*batch 4"],
-    q1: Float[ArrayLike, "*batch 4"],
-    t: Float[ArrayLike, "*batch"],
+    q0: RealArrayLike,
+    q1: RealArrayLike,
+    t: RealArrayLike,
 ) -> Float[Array, "*batch 4"]:
     r"""Spherical linear interpolation between rotations, along the shortest arc.
 
@@ -554,7 +563,7 @@ def quat_slerp(
     q0 = _quat("quat_slerp", "q0", q0)
     q1 = _quat("quat_slerp", "q1", q1)
     t = float_input("quat_slerp", "t", t)
-    check_broadcast("quat_slerp", ("q0", "q1", "t"), q0.shape[:-1], q1.shape[:-1], t.shape)
+    q0, q1, t = broadcast_batch("quat_slerp", ("q0", "q1", "t"), (q0, q1, t), (1, 1, 0))
     q0, q1, t = common_float(q0, q1, t)
     dtype = q0.dtype
     t = t.astype(compute_dtype(dtype))
@@ -587,7 +596,7 @@ def quat_slerp(
 
 
 def quat_random(
-    key: PRNGKeyArray, shape: tuple[int, ...] = (), dtype=None
+    key: PRNGKeyArray, shape: int | tuple[int, ...] = (), *, dtype: DTypeLike | None = None
 ) -> Float[Array, "*shape 4"]:
     r"""Random rotations, uniform on SO(3) (Haar measure), as canonical quaternions.
 
@@ -598,8 +607,8 @@ def quat_random(
     **Arguments:**
 
     - `key`: a JAX PRNG key.
-    - `shape`: batch shape.
-    - `dtype`: float dtype; defaults to JAX's default float.
+    - `shape`: batch shape (an int `n` is `(n,)`).
+    - `dtype`: float dtype (keyword-only); defaults to JAX's default float.
 
     **Returns:**
 
@@ -613,7 +622,7 @@ def quat_random(
 
 
 def quat_distance(
-    q: Float[ArrayLike, "*batch 4"], r: Float[ArrayLike, "*batch 4"]
+    q: RealArrayLike, r: RealArrayLike, *, degrees: Flag = False
 ) -> Float[Array, "*batch"]:
     r"""The geodesic angle between two rotations, in $[0, \pi]$.
 
@@ -627,21 +636,25 @@ def quat_distance(
 
     - `q`: quaternions `(w, x, y, z)`, shape `(..., 4)`.
     - `r`: quaternions `(w, x, y, z)`, shape `(..., 4)`, broadcasting against `q`.
+    - `degrees`: whether to return degrees, in $[0, 180]$:
+      `quat_distance(q, r, degrees=True) == quat_distance(q, r) * 180 / pi`.
 
     **Returns:**
 
-    Angles in radians, shape `(...)`.
+    Angles in radians (degrees if `degrees`), shape `(...)`.
     """
+    degrees = check_flag("quat_distance", "degrees", degrees)
     q = _quat("quat_distance", "q", q)
     r = _quat("quat_distance", "r", r)
-    check_broadcast("quat_distance", ("q", "r"), q.shape[:-1], r.shape[:-1])
+    q, r = broadcast_batch("quat_distance", ("q", "r"), (q, r), (1, 1))
     q, r = common_float(q, r)
     d = _hamilton(_conj(_normalize(q)), _normalize(r))
-    return 2.0 * safe_atan2(safe_norm(d[..., 1:]), jnp.abs(d[..., 0]))
+    theta = 2.0 * safe_atan2(safe_norm(d[..., 1:]), jnp.abs(d[..., 0]))
+    return jnp.rad2deg(theta) if degrees else theta
 
 
 def matrix_distance(
-    R1: Float[ArrayLike, "*batch 3 3"], R2: Float[ArrayLike, "*batch 3 3"]
+    R1: RealArrayLike, R2: RealArrayLike, *, degrees: Flag = False
 ) -> Float[Array, "*batch"]:
     r"""The geodesic angle between two rotation matrices, in $[0, \pi]$.
 
@@ -655,24 +668,26 @@ def matrix_distance(
 
     - `R1`: rotation matrices, shape `(..., 3, 3)`.
     - `R2`: rotation matrices, shape `(..., 3, 3)`, broadcasting against `R1`.
+    - `degrees`: whether to return degrees, in $[0, 180]$:
+      `matrix_distance(R1, R2, degrees=True) == matrix_distance(R1, R2) * 180 / pi`.
 
     **Returns:**
 
-    Angles in radians, shape `(...)`.
+    Angles in radians (degrees if `degrees`), shape `(...)`.
     """
+    degrees = check_flag("matrix_distance", "degrees", degrees)
     R1 = float_input("matrix_distance", "R1", R1, (3, 3))
     R2 = float_input("matrix_distance", "R2", R2, (3, 3))
-    check_broadcast("matrix_distance", ("R1", "R2"), R1.shape[:-2], R2.shape[:-2])
+    R1, R2 = broadcast_batch("matrix_distance", ("R1", "R2"), (R1, R2), (2, 2))
     R1, R2 = common_float(R1, R2)
     R = jnp.swapaxes(R1, -1, -2) @ R2
     s = vee(R)
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
-    return safe_atan2(safe_norm(s), c)
+    theta = safe_atan2(safe_norm(s), c)
+    return jnp.rad2deg(theta) if degrees else theta
 
 
-def quat_mean(
-    q: Float[ArrayLike, "*batch N 4"], weights: Float[ArrayLike, "*batch N"] | None = None
-) -> Float[Array, "*batch 4"]:
+def quat_mean(q: RealArrayLike, weights: RealArrayLike | None = None) -> Float[Array, "*batch 4"]:
     r"""The chordal L2 mean of rotations over axis `-2` (Markley et al. 2007).
 
     $$\bar q = \arg\max_{|q| = 1} q^T M q, \qquad M = \sum_i w_i\, \hat q_i \hat q_i^T,$$

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Complex, Float
+from jaxtyping import Array, Complex, Float
 
-from .._numerics._checks import float_input
+from .._numerics._checks import ComplexArrayLike, Flag, RealArrayLike, check_flag, float_input
 from .._numerics._tolerances import compute_dtype
 from .._numerics._trig import atan2, sincos
 
@@ -15,7 +15,13 @@ def _mat2(a, b, c, d):
     return jnp.stack([jnp.stack([a, b], -1), jnp.stack([c, d], -1)], -2)
 
 
-def so2_matrix(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+def _alpha(fn: str, alpha, degrees):
+    degrees = check_flag(fn, "degrees", degrees)
+    alpha = float_input(fn, "alpha", alpha)
+    return jnp.deg2rad(alpha) if degrees else alpha
+
+
+def so2_matrix(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 2 2"]:
     r"""The plane rotation $R_\alpha$ (counter-clockwise by `alpha`, active: $x' = R_\alpha x$).
 
     $$R_\alpha = \begin{bmatrix} \cos\alpha & -\sin\alpha \\ \sin\alpha & \cos\alpha \end{bmatrix},
@@ -23,18 +29,19 @@ def so2_matrix(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
 
     **Arguments:**
 
-    - `alpha`: angles in radians, shape `(...)`.
+    - `alpha`: angles in radians (in degrees if `degrees`), shape `(...)`.
+    - `degrees`: whether `alpha` is in degrees.
 
     **Returns:**
 
     Matrices, shape `(..., 2, 2)`.
     """
-    alpha = float_input("so2_matrix", "alpha", alpha)
+    alpha = _alpha("so2_matrix", alpha, degrees)
     s, c = sincos(alpha)
     return _mat2(c, -s, s, c)
 
 
-def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
+def so2_angle(R: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch"]:
     r"""The angle of a plane rotation: `so2_angle(so2_matrix(a)) == a` for $a \in (-\pi, \pi]$.
 
     $$\alpha = \operatorname{atan2}(R_{21}, R_{11}).$$
@@ -42,19 +49,23 @@ def so2_angle(R: Float[ArrayLike, "*batch 2 2"]) -> Float[Array, "*batch"]:
     **Arguments:**
 
     - `R`: rotation matrices, shape `(..., 2, 2)`.
+    - `degrees`: whether to return degrees, in $(-180, 180]$:
+      `so2_angle(R, degrees=True) == so2_angle(R) * 180 / pi`.
 
     **Returns:**
 
     Angles in $(-\pi, \pi]$, shape `(...)`.
     """
+    degrees = check_flag("so2_angle", "degrees", degrees)
     R = float_input("so2_angle", "R", R, (2, 2))
     a = atan2(R[..., 1, 0], R[..., 0, 0])
     # atan2(-0.0, -1) is -pi; the documented range is (-pi, pi]. Shift by 2 pi rather than
     # replace by the constant pi, so that the derivative (1 along so2_matrix) survives.
-    return a + jnp.where(a == -jnp.pi, 2 * jnp.pi, 0.0).astype(a.dtype)
+    a = a + jnp.where(a == -jnp.pi, 2 * jnp.pi, 0.0).astype(a.dtype)
+    return jnp.rad2deg(a) if degrees else a
 
 
-def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+def so2_reflection(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 2 2"]:
     r"""The notes' reflection $T_\alpha$: orthogonal, but $\det T_\alpha = -1$.
 
     $$T_\alpha = \begin{bmatrix} \cos\alpha & \sin\alpha \\ \sin\alpha & -\cos\alpha \end{bmatrix}
@@ -64,18 +75,19 @@ def so2_reflection(alpha: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 
 
     **Arguments:**
 
-    - `alpha`: angles in radians, shape `(...)`.
+    - `alpha`: angles in radians (in degrees if `degrees`), shape `(...)`.
+    - `degrees`: whether `alpha` is in degrees.
 
     **Returns:**
 
     Matrices, shape `(..., 2, 2)`.
     """
-    alpha = float_input("so2_reflection", "alpha", alpha)
+    alpha = _alpha("so2_reflection", alpha, degrees)
     s, c = sincos(alpha)
     return _mat2(c, s, s, -c)
 
 
-def so2_from_complex(z: Complex[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 2"]:
+def so2_from_complex(z: ComplexArrayLike) -> Float[Array, "*batch 2 2"]:
     r"""The matrix of multiplication by $z = a + ib$: $aI + S_b$.
 
     $$z w \leftrightarrow (aI + S_b) \begin{bmatrix} c \\ d \end{bmatrix}
@@ -101,7 +113,7 @@ def so2_from_complex(z: Complex[ArrayLike, "*batch"]) -> Float[Array, "*batch 2 
     return _mat2(a, -b, b, a)
 
 
-def so2_to_complex(R: Float[ArrayLike, "*batch 2 2"]) -> Complex[Array, "*batch"]:
+def so2_to_complex(R: RealArrayLike) -> Complex[Array, "*batch"]:
     r"""The complex number $a + ib$ of a matrix $aI + S_b$: $R_{11} + i R_{21}$.
 
     `so2_to_complex(so2_matrix(t)) == exp(i t)`; the inverse of [`jaxrot.so2_from_complex`][].

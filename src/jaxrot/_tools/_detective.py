@@ -14,9 +14,16 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import ArrayLike, Float
 
-from .._numerics._checks import check_broadcast, check_flag, check_tolerance, float_input
+from .._numerics._checks import (
+    Flag,
+    RealArrayLike,
+    Tolerance,
+    check_broadcast,
+    check_flag,
+    check_tolerance,
+    float_input,
+)
 from .._representations._euler import _AXIS_SEQUENCES, euler_to_matrix
 
 _FN = "identify_euler_convention"
@@ -248,11 +255,11 @@ def _describe(seq: str, active: bool, negated: bool, degrees: bool) -> tuple[str
 
 
 def identify_euler_convention(
-    R: Float[ArrayLike, "*batch 3 3"],
-    angles: Float[ArrayLike, "*batch 3"],
+    R: RealArrayLike,
+    angles: RealArrayLike,
     *,
-    degrees: bool = False,
-    atol: float | None = None,
+    degrees: Flag = False,
+    atol: Tolerance = None,
 ) -> EulerIdentification:
     """Find every Euler convention that turns `angles` into the matrix `R`.
 
@@ -342,14 +349,14 @@ def identify_euler_convention(
     errs = []
     for seq in seqs:
         M = euler_to_matrix(both, seq, degrees=degrees)  # (2, ..., 3, 3)
-        e_active = jnp.max(jnp.abs(M - R), axis=batch_axes)
+        e_active = jnp.max(jnp.abs(M - R[None]), axis=batch_axes)
         # Transposed back, so that entry (i, j) is always the error of R's entry (i, j).
-        e_passive = jnp.swapaxes(jnp.max(jnp.abs(M - RT), axis=batch_axes), -1, -2)
+        e_passive = jnp.swapaxes(jnp.max(jnp.abs(M - RT[None]), axis=batch_axes), -1, -2)
         errs.append(jnp.stack([e_active, e_passive], axis=1))
     errs = np.asarray(jnp.stack(errs), dtype=np.float64)  # (24, 2, 2, 3, 3)
 
     # max over batch of |RᵀR - I| and of |det R - 1|: is R a rotation at all?
-    eye = jnp.eye(3, dtype=dtype)
+    eye = jnp.broadcast_to(jnp.eye(3, dtype=dtype), R.shape)
     orth = float(np.max(np.abs(np.asarray(RT @ R - eye))))
     dets = np.asarray(jnp.linalg.det(R), dtype=np.float64).reshape(-1)
     det = float(dets[np.argmax(np.abs(dets - 1.0))])
