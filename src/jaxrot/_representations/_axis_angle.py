@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._numerics._arrays import stack
 from .._numerics._checks import (
     Flag,
     RealArrayLike,
@@ -54,18 +55,18 @@ def _unit_axis_and_angle(fn: str, axis, angle, degrees):
     # Scaled by a power of two before squaring: any finite non-zero length works.
     u, n2, _, _ = scale_for_squares(axis)
     n = nan_without_direction(n2, jnp.sqrt(n2))
-    return jnp.stack([c / n for c in u], -1), angle, dtype
+    return stack([c / n for c in u], -1), angle, dtype
 
 
 def _rodrigues(c, s, one_minus_c, r):
     """c I + (1 - c) r rᵀ + s S_r, written out (no checks)."""
     x, y, z = r[..., 0], r[..., 1], r[..., 2]
     k = one_minus_c
-    return jnp.stack(
+    return stack(
         [
-            jnp.stack([c + k * x * x, k * x * y - s * z, k * x * z + s * y], -1),
-            jnp.stack([k * x * y + s * z, c + k * y * y, k * y * z - s * x], -1),
-            jnp.stack([k * x * z - s * y, k * y * z + s * x, c + k * z * z], -1),
+            stack([c + k * x * x, k * x * y - s * z, k * x * z + s * y], -1),
+            stack([k * x * y + s * z, c + k * y * y, k * y * z - s * x], -1),
+            stack([k * x * z - s * y, k * y * z + s * x, c + k * z * z], -1),
         ],
         -2,
     )
@@ -182,7 +183,7 @@ def _quat_to_axis_angle(q, dtype, degrees):
     angle = 2.0 * safe_atan2(s, w)
     pos = (n2 > 0)[..., None]
     e1 = jnp.asarray(_IDENTITY_AXIS, q.dtype)
-    axis = guarded(pos, lambda n: jnp.stack(u, -1) / n, n[..., None], e1)
+    axis = guarded(pos, lambda n: stack(u, -1) / n, n[..., None], e1)
     # NaN input must stay NaN, not fall back to the identity axis.
     axis = jnp.where(jnp.isnan(w)[..., None], jnp.nan, axis)
     # Within 2 ulp of a half-turn, the angle is π (rounded to `dtype`; the gradient is kept)

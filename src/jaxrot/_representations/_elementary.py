@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._numerics._arrays import stack
 from .._numerics._checks import Flag, RealArrayLike, check_flag, float_input
 from .._numerics._trig import sincos
 
@@ -18,7 +19,7 @@ def axis_rotation(axis: int, c, s):
         rows = [[c, z, s], [z, o, z], [-s, z, c]]
     else:
         rows = [[c, -s, z], [s, c, z], [z, z, o]]
-    return jnp.stack([jnp.stack(r, -1) for r in rows], -2)
+    return stack([stack(r, -1) for r in rows], -2)
 
 
 def axis_rotation_entries(axis: int, c, s) -> list:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
+from .._numerics._arrays import stack
 from .._numerics._checks import (
     Flag,
     RealArrayLike,
@@ -113,9 +114,7 @@ def euler_to_matrix(
     else:
         M = _entries_product(_entries_product(Rs[2], Rs[1]), Rs[0])
     zero = jnp.zeros_like(c[..., 0])
-    return jnp.stack(
-        [jnp.stack([zero + e if isinstance(e, int) else e for e in row], -1) for row in M], -2
-    )
+    return stack([stack([zero + e if isinstance(e, int) else e for e in row], -1) for row in M], -2)
 
 
 def _axis_quat(axis: int, half):
@@ -123,7 +122,7 @@ def _axis_quat(axis: int, half):
     z = jnp.zeros_like(c)
     parts = [c, z, z, z]
     parts[axis + 1] = s
-    return jnp.stack(parts, -1)
+    return stack(parts, -1)
 
 
 def euler_to_quat(
@@ -240,7 +239,7 @@ def _euler_from_unit_quat(q, axes, intrinsic: bool, degrees: Flag):
         third = third * sign
         mid = mid - 0.5 * jnp.pi
     first, third = wrap_angle(first), wrap_angle(third)
-    out = jnp.stack([third, mid, first] if intrinsic else [first, mid, third], -1)
+    out = stack([third, mid, first] if intrinsic else [first, mid, third], -1)
     return jnp.rad2deg(out) if degrees else out
 
 
@@ -309,7 +308,7 @@ def euler_variants(
     lower = seq.lower()
     R = euler_to_matrix(angles, lower)
     Rneg = euler_to_matrix(-angles, lower)
-    return jnp.stack([R, Rneg, jnp.swapaxes(R, -1, -2), jnp.swapaxes(Rneg, -1, -2)], -3)
+    return stack([R, Rneg, jnp.swapaxes(R, -1, -2), jnp.swapaxes(Rneg, -1, -2)], -3)
 
 
 def small_angle_matrix(
@@ -343,9 +342,7 @@ def small_angle_matrix(
         v[ax] = v[ax] + angles[..., n]
     x, y, z = v
     o = jnp.ones_like(x)
-    return jnp.stack(
-        [jnp.stack([o, -z, y], -1), jnp.stack([z, o, -x], -1), jnp.stack([-y, x, o], -1)], -2
-    )
+    return stack([stack([o, -z, y], -1), stack([z, o, -x], -1), stack([-y, x, o], -1)], -2)
 
 
 def euler_is_gimbal_locked(

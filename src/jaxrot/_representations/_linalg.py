@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
+from .._numerics._arrays import stack
 from .._numerics._checks import (
     RealArrayLike,
     Tolerance,
@@ -35,9 +36,7 @@ def skew(x: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     x = float_input("skew", "x", x, (3,))
     a, b, c = x[..., 0], x[..., 1], x[..., 2]
     z = jnp.zeros_like(a)
-    return jnp.stack(
-        [jnp.stack([z, -c, b], -1), jnp.stack([c, z, -a], -1), jnp.stack([-b, a, z], -1)], -2
-    )
+    return stack([stack([z, -c, b], -1), stack([c, z, -a], -1), stack([-b, a, z], -1)], -2)
 
 
 def vee(S: RealArrayLike) -> Float[Array, "*batch 3"]:
@@ -58,7 +57,7 @@ def vee(S: RealArrayLike) -> Float[Array, "*batch 3"]:
     Vectors, shape `(..., 3)`.
     """
     S = float_input("vee", "S", S, (3, 3))
-    return 0.5 * jnp.stack(
+    return 0.5 * stack(
         [S[..., 2, 1] - S[..., 1, 2], S[..., 0, 2] - S[..., 2, 0], S[..., 1, 0] - S[..., 0, 1]],
         -1,
     )

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 from jax.typing import DTypeLike
 from jaxtyping import Array, Float, PRNGKeyArray
 
+from .._numerics._arrays import stack
 from .._numerics._checks import (
     Flag,
     RealArrayLike,
@@ -46,7 +47,7 @@ def _hamilton(q, r):
     # Summed as (q0 r + q3 k r) + (q1 i r + q2 j r), the order of _hamilton_flips: the two
     # forms give the same values, and the terms of q q* cancel exactly (up to the FMAs XLA
     # may form under jit).
-    return jnp.stack(
+    return stack(
         [
             (q0 * r0 - q3 * r3) + (-(q1 * r1) - q2 * r2),
             (q0 * r1 - q3 * r2) + (q1 * r0 + q2 * r3),
@@ -103,7 +104,7 @@ def _normalize(q):
     squaring. Zero, inf and NaN have no direction and give NaN."""
     u, n2, _, _ = scale_for_squares(q)
     n = nan_without_direction(n2, jnp.sqrt(n2))
-    return jnp.stack([c / n for c in u], -1).astype(q.dtype)
+    return stack([c / n for c in u], -1).astype(q.dtype)
 
 
 def _first_nonzero_sign(x, y, z):
@@ -230,7 +231,7 @@ def quat_inverse(q: RealArrayLike) -> Float[Array, "*batch 4"]:
     # q^-1 = conj(u) p / |u|^2; divided first, so that only the final product can round.
     n2 = nan_without_direction(n2, n2)
     inv = [(c / n2) * p for c in (u[0], -u[1], -u[2], -u[3])]
-    return jnp.stack(inv, -1).astype(q.dtype)
+    return stack(inv, -1).astype(q.dtype)
 
 
 def quat_identity(
@@ -271,12 +272,12 @@ def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
     Matrices, shape `(..., 4, 4)`.
     """
     q0, q1, q2, q3 = _parts(_quat("quat_left_matrix", "q", q))
-    return jnp.stack(
+    return stack(
         [
-            jnp.stack([q0, -q1, -q2, -q3], -1),
-            jnp.stack([q1, q0, -q3, q2], -1),
-            jnp.stack([q2, q3, q0, -q1], -1),
-            jnp.stack([q3, -q2, q1, q0], -1),
+            stack([q0, -q1, -q2, -q3], -1),
+            stack([q1, q0, -q3, q2], -1),
+            stack([q2, q3, q0, -q1], -1),
+            stack([q3, -q2, q1, q0], -1),
         ],
         -2,
     )
@@ -298,12 +299,12 @@ def quat_right_matrix(r: RealArrayLike) -> Float[Array, "*batch 4 4"]:
     Matrices, shape `(..., 4, 4)`.
     """
     r0, r1, r2, r3 = _parts(_quat("quat_right_matrix", "r", r))
-    return jnp.stack(
+    return stack(
         [
-            jnp.stack([r0, -r1, -r2, -r3], -1),
-            jnp.stack([r1, r0, r3, -r2], -1),
-            jnp.stack([r2, -r3, r0, r1], -1),
-            jnp.stack([r3, r2, -r1, r0], -1),
+            stack([r0, -r1, -r2, -r3], -1),
+            stack([r1, r0, r3, -r2], -1),
+            stack([r2, -r3, r0, r1], -1),
+            stack([r3, r2, -r1, r0], -1),
         ],
         -2,
     )
@@ -351,7 +352,7 @@ def quat_rotate(q: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batch 3"]:
     d0 = w * c0 + (y * c2 - z * c1)  # w (u x v) + u x (u x v)
     d1 = w * c1 + (z * c0 - x * c2)
     d2 = w * c2 + (x * c1 - y * c0)
-    return jnp.stack([v0 + s * d0, v1 + s * d1, v2 + s * d2], -1).astype(dtype)
+    return stack([v0 + s * d0, v1 + s * d1, v2 + s * d2], -1).astype(dtype)
 
 
 def matrix_from_quat_parts(w, x, y, z, s):
@@ -361,11 +362,11 @@ def matrix_from_quat_parts(w, x, y, z, s):
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    return jnp.stack(
+    return stack(
         [
-            jnp.stack([1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy)], -1),
-            jnp.stack([s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx)], -1),
-            jnp.stack([s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy)], -1),
+            stack([1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy)], -1),
+            stack([s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx)], -1),
+            stack([s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy)], -1),
         ],
         -2,
     )
@@ -430,11 +431,11 @@ def matrix_to_quat(R: RealArrayLike) -> Float[Array, "*batch 4"]:
     r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
     r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
     tr = r00 + r11 + r22
-    c0 = jnp.stack([1.0 + tr, r21 - r12, r02 - r20, r10 - r01], -1)
-    c1 = jnp.stack([r21 - r12, 1.0 + r00 - r11 - r22, r01 + r10, r02 + r20], -1)
-    c2 = jnp.stack([r02 - r20, r01 + r10, 1.0 - r00 + r11 - r22, r12 + r21], -1)
-    c3 = jnp.stack([r10 - r01, r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22], -1)
-    k = jnp.argmax(jnp.stack([tr, r00, r11, r22], -1), axis=-1)[..., None]
+    c0 = stack([1.0 + tr, r21 - r12, r02 - r20, r10 - r01], -1)
+    c1 = stack([r21 - r12, 1.0 + r00 - r11 - r22, r01 + r10, r02 + r20], -1)
+    c2 = stack([r02 - r20, r01 + r10, 1.0 - r00 + r11 - r22, r12 + r21], -1)
+    c3 = stack([r10 - r01, r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22], -1)
+    k = jnp.argmax(stack([tr, r00, r11, r22], -1), axis=-1)[..., None]
     v = jnp.where(k == 0, c0, jnp.where(k == 1, c1, jnp.where(k == 2, c2, c3)))
     # A reflection or a singular matrix is no rotation: NaN, not a plausible quaternion.
     det = (
@@ -530,7 +531,7 @@ def _exp_unit(v):
     """Unit quaternion of a rotation vector (no checks), in v's compute dtype; any finite
     |v| works (scaled before squaring), a huge angle included."""
     w, k, u = half_angle_terms_wide(v)
-    return jnp.stack([w] + [c * k for c in u], -1)
+    return stack([w] + [c * k for c in u], -1)
 
 
 def quat_slerp(
@@ -591,7 +592,7 @@ def quat_slerp(
     m = k * sinc_h
     alpha = (cos_h - m * d0) * na
     beta = m * sign * nb
-    qa, qb = jnp.stack([a0, a1, a2, a3], -1), jnp.stack([b0, b1, b2, b3], -1)
+    qa, qb = stack([a0, a1, a2, a3], -1), stack([b0, b1, b2, b3], -1)
     return (alpha[..., None] * qa + beta[..., None] * qb).astype(dtype)
 
 

@@ -6,13 +6,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Complex, Float
 
+from .._numerics._arrays import stack
 from .._numerics._checks import ComplexArrayLike, Flag, RealArrayLike, check_flag, float_input
 from .._numerics._tolerances import compute_dtype
 from .._numerics._trig import atan2, sincos
 
 
 def _mat2(a, b, c, d):
-    return jnp.stack([jnp.stack([a, b], -1), jnp.stack([c, d], -1)], -2)
+    return stack([stack([a, b], -1), stack([c, d], -1)], -2)
 
 
 def _alpha(fn: str, alpha, degrees):
