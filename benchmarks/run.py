@@ -490,7 +490,7 @@ def bench_fitting(repeats, min_time, quick=False):
         Rotation = None
     if not hasattr(jaxrot, "kabsch"):
         try:
-            from jaxrot._fitting import _fit as fitting
+            from jaxrot._fitting import _closed_form as fitting
         except ImportError:
             print("  fitting: jaxrot has no kabsch/fit_rotation yet, skipped")
             return out

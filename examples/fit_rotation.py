@@ -56,7 +56,7 @@ def make_scene(key, n_points=200):
 
 
 def closed_form(src, dst):
-    matrix, translation, scale = jaxrot.umeyama(src, dst)
+    matrix, translation, scale = jaxrot.umeyama(src, dst, with_translation=True, with_scale=True)
     return matrix, translation, scale, jnp.array(0)
 
 
@@ -127,7 +127,9 @@ def main(argv=None):
             f"{abs(float(s - scale)):>10.2e} {int(steps):>6d} {1e3 * run_s:>10.2f} "
             f"{compile_s:>12.2f}"
         )
-    m_in, t_in, s_in = jaxrot.umeyama(src[inliers], dst[inliers])
+    m_in, t_in, s_in = jaxrot.umeyama(
+        src[inliers], dst[inliers], with_translation=True, with_scale=True
+    )
     angle = np.degrees(float(jaxrot.matrix_distance(m_in, truth)))
     print(
         f"{'(oracle: inliers only)':<24} {angle:>15.4f} "

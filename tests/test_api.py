@@ -19,7 +19,7 @@ FUNCTIONS = [n for n in PUBLIC if inspect.isfunction(getattr(jaxrot, n))]
 CLASSES = [n for n in PUBLIC if inspect.isclass(getattr(jaxrot, n))]
 
 # Options that the contract lets callers pass positionally (`euler_to_matrix(a, "zyx")`,
-# `dyadic(x, u)`, `quat_mean(q, w)`, `kabsch(src, dst, w)`, `quat_identity((3,), dtype)`).
+# `dyadic(x, u)`, `quat_mean(q, w)`, `quat_identity((3,), dtype)`).
 POSITIONAL_OPTIONS = {"seq", "u", "weights", "shape", "dtype"}
 # Required parameters that are not arrays (so need no jaxtyping annotation).
 NON_ARRAY_PARAMETERS = {"key", "rotation", "so3"}

@@ -12,6 +12,7 @@ import importlib
 PLACEHOLDER = "<!-- jaxrot-api -->"
 
 # Section titles, in reading order; a module not listed here gets a section at the end.
+# Modules with the same title share one section (in the order listed here).
 SECTIONS = {
     "jaxrot._representations._linalg": "Linear algebra",
     "jaxrot._representations._so2": "SO(2)",
@@ -20,7 +21,10 @@ SECTIONS = {
     "jaxrot._representations._axis_angle": "Axis-angle and rotation vectors",
     "jaxrot._representations._quaternion": "Quaternions",
     "jaxrot._analysis._jacobian": "Jacobians, gimbal lock and SO(3) tangent maps",
-    "jaxrot._fitting._fit": "Fitting rotations to points",
+    "jaxrot._fitting._closed_form": "Fitting rotations to points",
+    "jaxrot._fitting._solve": "Fitting rotations to points",
+    "jaxrot._fitting._status": "Fitting rotations to points",
+    "jaxrot._fitting._degeneracy": "Fitting rotations to points",
     "jaxrot._tools._detective": "Convention detective",
     "jaxrot._tools._interop": "Interop (SciPy, jaxlie)",
 }
@@ -35,9 +39,14 @@ def api_markdown() -> str:
         groups.setdefault(module, []).append(name)
     order = [m for m in SECTIONS if m in groups] + sorted(m for m in groups if m not in SECTIONS)
     lines = []
+    title = None
     for module in order:
-        title = SECTIONS.get(module, module.removeprefix("jaxrot.").strip("_").replace("_", " "))
-        lines += [f"## {title}", ""]
+        new_title = SECTIONS.get(
+            module, module.removeprefix("jaxrot.").strip("_").replace("_", " ")
+        )
+        if new_title != title:
+            title = new_title
+            lines += [f"## {title}", ""]
         # Keep the module's own order (its source order), not the alphabetical __all__.
         mod = importlib.import_module(module)
         source_order = list(vars(mod))

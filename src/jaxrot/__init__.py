@@ -15,7 +15,10 @@ from ._analysis._jacobian import (
     so3_right_jacobian,
     so3_right_jacobian_inv,
 )
-from ._fitting._fit import FitResult, fit_is_degenerate, fit_rotation, horn, kabsch, umeyama
+from ._fitting._closed_form import horn, kabsch, umeyama
+from ._fitting._degeneracy import fit_is_degenerate
+from ._fitting._solve import fit_rotation
+from ._fitting._status import FitResult, FitStatus
 from ._representations._axis_angle import (
     axis_angle_to_matrix,
     axis_angle_to_quat,
@@ -81,6 +84,7 @@ __all__ = [
     "ConventionMatch",
     "EulerIdentification",
     "FitResult",
+    "FitStatus",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
     "dyadic",

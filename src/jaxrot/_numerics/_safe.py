@@ -149,13 +149,6 @@ def masked_atan2(y, x, mask):
     return atan2(jnp.where(mask, 0.0, y), jnp.where(mask, 1.0, x))
 
 
-def log1p_over_x(x):
-    """log(1 + x)/x for x >= 0, smooth at 0 (the Cauchy loss's weight)."""
-    return series_or_exact(
-        x, lambda t: 1.0 - t / 2.0 + t * t / 3.0 - t * t * t / 4.0, lambda t: jnp.log1p(t) / t
-    )
-
-
 def series_or_exact(theta2, series, exact, *, threshold=None):
     """Evaluate `exact(theta2)` or, for small `theta2`, `series(theta2)`.
 
