@@ -1,11 +1,9 @@
 """Tests of the point-correspondence fits: kabsch, horn, umeyama and fit_rotation.
 
 Each distinct (shape, dtype, option) combination of `fit_rotation` costs one compilation
-of an optimistix solve (a few seconds on CPU), so problems are batched and the jitted
-fits below are shared between tests.
+of an optimistix solve (seconds on CPU), so the fits go through the few signatures of
+tests/fitting_programs.py, shared between tests.
 """
-
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -15,19 +13,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._fitting._fit import (
-    FIT_MESSAGES,
-    FitResult,
-    fit_is_degenerate,
-    fit_rotation,
-    horn,
-    kabsch,
-    umeyama,
-)
+from jaxrot import FitResult, FitStatus, fit_is_degenerate, fit_rotation, horn, kabsch, umeyama
+from jaxrot._fitting._closed_form import horn_matrix
+
+from .fitting_programs import B, N, each
 
 jax.config.update("jax_enable_x64", True)
-
-B, N = 16, 30  # the shape shared by most batched tests (one compilation per option set)
 
 
 def angle_err(r1, r2):
@@ -50,48 +41,27 @@ def clouds(seed, b=B, n=N):
     return rng.normal(size=(b, n, 3)) * np.array([1.0, 0.7, 0.4])
 
 
-# Jitted fits, shared between tests (jit caches on shapes and dtypes). A single-problem
-# solve compiles about twice as fast as a batched one, so most tests loop over problems
-# with these; the batched path is exercised by the degenerate-input and vmap tests.
-@jax.jit
-def _fit_rot_single(src, dst, weights):
-    return fit_rotation(src, dst, weights=weights)
+SIM = dict(with_translation=True, with_scale=True)
 
 
-@jax.jit
-def _fit_sim_single(src, dst, weights):
-    return fit_rotation(src, dst, weights=weights, with_translation=True, with_scale=True)
+def fit_rot(src, dst, w):
+    return each(src, dst, w)
 
 
-@jax.jit
-def _fit_cauchy_single(src, dst, weights):
-    return fit_rotation(src, dst, weights=weights, loss="cauchy")
+def fit_sim(src, dst, w):
+    return each(src, dst, w, **SIM)
 
 
-@jax.jit
-def _fit_huber_single(src, dst, weights):
-    return fit_rotation(src, dst, weights=weights, loss="huber")
+def fit_cauchy(src, dst, w):
+    return each(src, dst, w, loss="cauchy")
 
 
-def each(single):
-    """Apply a single-problem fit to each problem of a batch and stack the results."""
-
-    def batched(src, dst, weights):
-        out = [single(src[i], dst[i], weights[i]) for i in range(len(src))]
-        return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *out)
-
-    return batched
-
-
-fit_rot = each(_fit_rot_single)
-fit_sim = each(_fit_sim_single)
-fit_cauchy = each(_fit_cauchy_single)
-fit_huber = each(_fit_huber_single)
-fit_sim_batched = jax.jit(functools.partial(fit_rotation, with_translation=True, with_scale=True))
+def fit_huber(src, dst, w):
+    return each(src, dst, w, loss="huber")
 
 
 def ones(dtype=np.float64):
-    return jnp.ones((B, N), dtype)
+    return np.ones((B, N), dtype)
 
 
 # --------------------------------------------------------------------------------------
@@ -113,7 +83,7 @@ def test_noise_free_every_fit(dtype):
 
     r_k = kabsch(src, dst)
     r_h = jaxrot.quat_to_matrix(horn(src, dst))
-    r_u, t_u, s_u = umeyama(src, dst_sim)
+    r_u, t_u, s_u = umeyama(src, dst_sim, **SIM)
     res = fit_rot(src, dst, ones(dtype))
     res_sim = fit_sim(src, dst_sim, ones(dtype))
     for name, r in [
@@ -139,9 +109,9 @@ def test_noise_free_every_fit(dtype):
         np.testing.assert_allclose(np.asarray(ss, np.float64), s, rtol=rel, err_msg=name)
     for r in (res, res_sim):
         assert r.converged.shape == (B,)
-        assert np.all(np.asarray(r.converged)), r.message
+        assert np.all(np.asarray(r.converged)), r.status
         assert not np.any(np.asarray(r.degenerate))
-        assert np.all(np.asarray(r.message) == 0)
+        assert np.all(np.asarray(r.status == FitStatus.successful))
     # rotation-only fit: translation 0, scale 1
     assert np.all(np.asarray(res.translation) == 0) and np.all(np.asarray(res.scale) == 1)
     if dtype == np.float32:
@@ -159,12 +129,10 @@ def test_noise_free_every_fit(dtype):
 def test_horn_matrix_derivation():
     """q^T N q equals the correlation sum_i w_i dst_i . R(q) src_i for any unit q (the
     derivation of N from T_q and T^_r), so its top eigenvector maximises it."""
-    from jaxrot._fitting._fit import _horn_matrix
-
     rng = np.random.default_rng(3)
     src, dst = rng.normal(size=(2, 7, 3))
     w = rng.uniform(0.1, 2.0, size=7)
-    n = np.asarray(_horn_matrix(jnp.asarray(src), jnp.asarray(dst), jnp.asarray(w)))
+    n = np.asarray(horn_matrix(jnp.asarray(src), jnp.asarray(dst), jnp.asarray(w)))
     np.testing.assert_allclose(n, n.T, atol=1e-14)
     q = rng.normal(size=(50, 4))
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
@@ -190,9 +158,9 @@ def test_gaussian_noise_matches_scipy():
     ref_unweighted = np.stack(
         [Rotation.align_vectors(dst[i], src[i])[0].as_matrix() for i in range(B)]
     )
-    r_k = kabsch(src, dst, w)
-    q_h = horn(src, dst, w)
-    res = fit_rot(jnp.asarray(src), jnp.asarray(dst), jnp.asarray(w))
+    r_k = kabsch(src, dst, weights=w)
+    q_h = horn(src, dst, weights=w)
+    res = fit_rot(src, dst, w)
     for name, r in [
         ("kabsch", r_k),
         ("horn", jaxrot.quat_to_matrix(q_h)),
@@ -202,10 +170,7 @@ def test_gaussian_noise_matches_scipy():
         err = angle_err(r, ref)
         assert np.all(err <= 1e-9), f"{name}: {err.max():.2e}"
     assert np.all(angle_err(kabsch(src, dst), ref_unweighted) <= 1e-9)
-    assert np.all(
-        angle_err(fit_rot(jnp.asarray(src), jnp.asarray(dst), ones()).matrix, ref_unweighted)
-        <= 1e-9
-    )
+    assert np.all(angle_err(fit_rot(src, dst, ones()).matrix, ref_unweighted) <= 1e-9)
     # horn agrees with kabsch to 1e-10 and returns canonical unit quaternions
     assert np.all(angle_err(jaxrot.quat_to_matrix(q_h), r_k) <= 1e-10)
     q_h = np.asarray(q_h)
@@ -214,15 +179,20 @@ def test_gaussian_noise_matches_scipy():
     # weights are honoured: zero weight == dropping the point
     w0 = w.copy()
     w0[:, :5] = 0.0
-    r_drop = kabsch(src[:, 5:], dst[:, 5:], w[:, 5:])
-    assert np.all(angle_err(kabsch(src, dst, w0), r_drop) <= 1e-12)
-    # center=True: the rotation part of umeyama's rigid fit
+    r_drop = kabsch(src[:, 5:], dst[:, 5:], weights=w[:, 5:])
+    assert np.all(angle_err(kabsch(src, dst, weights=w0), r_drop) <= 1e-12)
+    # with_translation=True: the rotation part of umeyama's rigid fit
     shifted = dst + np.array([1.0, -2.0, 0.5])
-    r_rigid, _, _ = umeyama(src, shifted, w, with_scale=False)
-    assert np.all(angle_err(kabsch(src, shifted, w, center=True), r_rigid) <= 1e-12)
-    assert np.all(
-        angle_err(jaxrot.quat_to_matrix(horn(src, shifted, w, center=True)), r_rigid) <= 1e-10
-    )
+    r_rigid, t_rigid, s_rigid = umeyama(src, shifted, weights=w, with_translation=True)
+    assert np.all(np.asarray(s_rigid) == 1) and np.all(np.isfinite(np.asarray(t_rigid)))
+    rigid_k = kabsch(src, shifted, weights=w, with_translation=True)
+    assert np.all(angle_err(rigid_k, r_rigid) <= 1e-12)
+    rigid_h = horn(src, shifted, weights=w, with_translation=True)
+    assert np.all(angle_err(jaxrot.quat_to_matrix(rigid_h), r_rigid) <= 1e-10)
+    # umeyama's defaults are kabsch's: a rotation about the origin, t = 0, s = 1
+    r_0, t_0, s_0 = umeyama(src, dst, weights=w)
+    assert np.all(angle_err(r_0, r_k) <= 1e-12)
+    assert np.all(np.asarray(t_0) == 0) and np.all(np.asarray(s_0) == 1)
 
 
 def test_translation_and_scale_with_noise():
@@ -234,8 +204,8 @@ def test_translation_and_scale_with_noise():
     s = rng.uniform(0.2, 4.0, size=B)
     dst = s[:, None, None] * np.einsum("bij,bnj->bni", rot, src) + t[:, None, :]
     dst = dst + 1e-3 * s[:, None, None] * rng.normal(size=dst.shape)
-    r_u, t_u, s_u = umeyama(src, dst)
-    res = fit_sim(jnp.asarray(src), jnp.asarray(dst), ones())
+    r_u, t_u, s_u = umeyama(src, dst, **SIM)
+    res = fit_sim(src, dst, ones())
     assert np.all(np.asarray(res.converged))
     for r, tt, ss in [(r_u, t_u, s_u), (res.matrix, res.translation, res.scale)]:
         assert np.all(angle_err(r, rot) < 3e-3)
@@ -246,7 +216,7 @@ def test_translation_and_scale_with_noise():
     np.testing.assert_allclose(np.asarray(res.translation), np.asarray(t_u), atol=1e-8)
     # the closed-form rigid fit (scale fixed to 1) on scale-free data
     dst_rigid = np.einsum("bij,bnj->bni", rot, src) + t[:, None, :]
-    r_r, t_r, s_r = umeyama(src, dst_rigid, with_scale=False)
+    r_r, t_r, s_r = umeyama(src, dst_rigid, with_translation=True)
     assert np.all(angle_err(r_r, rot) <= 1e-10) and np.all(np.asarray(s_r) == 1)
     np.testing.assert_allclose(np.asarray(t_r), t, atol=1e-10)
     # cost and rms are the documented quantities
@@ -265,33 +235,26 @@ def test_translation_and_scale_with_noise():
 # --------------------------------------------------------------------------------------
 
 
-def test_outliers_cauchy_vs_l2(capsys):
+def test_outliers_cauchy_vs_l2():
     n_out = N // 5  # 20% gross outliers
     rot = ground_truth_rotations()
     src = clouds(8)
     rng = np.random.default_rng(9)
     dst = np.einsum("bij,bnj->bni", rot, src) + 0.01 * rng.normal(size=src.shape)
     dst[:, :n_out] = rng.uniform(-2, 2, size=(B, n_out, 3))
-    src_j, dst_j = jnp.asarray(src), jnp.asarray(dst)
     err_inliers = angle_err(kabsch(src[:, n_out:], dst[:, n_out:]), rot)
-    res_l2 = fit_rot(src_j, dst_j, ones())
-    res_cauchy = fit_cauchy(src_j, dst_j, ones())
-    res_huber = fit_huber(src_j, dst_j, ones())
+    res_l2 = fit_rot(src, dst, ones())
+    res_cauchy = fit_cauchy(src, dst, ones())
+    res_huber = fit_huber(src, dst, ones())
     err_l2 = angle_err(res_l2.matrix, rot)
     err_cauchy = angle_err(res_cauchy.matrix, rot)
     err_huber = angle_err(res_huber.matrix, rot)
-    with capsys.disabled():
-        print("\nangular error [rad] with 20% outliers, 16 problems:")
-        print("  kabsch on the inliers only:", np.array2string(err_inliers, precision=5))
-        print("  fit_rotation, loss='l2'   :", np.array2string(err_l2, precision=5))
-        print("  fit_rotation, loss='cauchy':", np.array2string(err_cauchy, precision=5))
-        print("  fit_rotation, loss='huber' :", np.array2string(err_huber, precision=5))
     for r in (res_l2, res_cauchy, res_huber):
         assert np.all(np.asarray(r.converged)) and not np.any(np.asarray(r.degenerate))
-    assert np.all(err_cauchy <= 2 * err_inliers)
-    assert np.all(err_l2 >= 10 * err_inliers)
+    assert np.all(err_cauchy <= 2 * err_inliers), (err_cauchy, err_inliers)
+    assert np.all(err_l2 >= 10 * err_inliers), (err_l2, err_inliers)
     # Huber only bounds the outliers' influence (it does not reject them): better than L2
-    assert np.all(err_huber <= 0.2 * err_l2)
+    assert np.all(err_huber <= 0.2 * err_l2), (err_huber, err_l2)
     # the default loss scale is of the order of the noise (per-axis sigma 0.01)
     c = np.asarray(res_cauchy.loss_scale)
     assert np.all((c > 0.01) & (c < 0.06)), c
@@ -304,31 +267,32 @@ def test_outliers_cauchy_vs_l2(capsys):
 
 
 def test_vmap_256_agrees_with_loop():
+    """One compiled, vmapped Cauchy fit of 256 problems against the single-problem
+    program (the one the outlier test uses) called on each."""
     rng = np.random.default_rng(10)
     n_prob = 256
-    src = rng.normal(size=(n_prob, 20, 3))
+    src = rng.normal(size=(n_prob, N, 3))
     rot = Rotation.random(n_prob, random_state=11).as_matrix()
-    dst = np.einsum("bij,bnj->bni", rot, src) + 0.3 + 0.02 * rng.normal(size=src.shape)
+    dst = np.einsum("bij,bnj->bni", rot, src) + 0.02 * rng.normal(size=src.shape)
     dst[:, :3] += rng.normal(size=(n_prob, 3, 3))  # a few outliers: the solver has work
+    w = np.ones((n_prob, N))
 
-    def single(s, d):
-        return fit_rotation(s, d, loss="cauchy", with_translation=True)
+    def single(s, d, w):
+        return fit_rotation(s, d, weights=w, loss="cauchy")
 
-    batched = jax.jit(jax.vmap(single))(src, dst)
+    batched = jax.jit(jax.vmap(single))(src, dst, w)
     assert isinstance(batched, FitResult)
-    assert batched.quat.shape == (n_prob, 4) and batched.message.shape == (n_prob,)
-    single_jit = jax.jit(single)
-    loop = [single_jit(src[i], dst[i]) for i in range(n_prob)]
-    loop = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *loop)
+    assert batched.quat.shape == (n_prob, 4) and batched.status._value.shape == (n_prob,)
+    loop = jax.tree_util.tree_map(np.asarray, fit_cauchy(src, dst, w))
     # Near the minimum the solver's accept/reject decisions compare cost values at
     # rounding level, so batched and unbatched kernels may take different step counts;
     # the solutions agree to the solver's resolution.
     np.testing.assert_allclose(np.asarray(batched.quat), loop.quat, atol=1e-8)
-    np.testing.assert_allclose(np.asarray(batched.translation), loop.translation, atol=1e-8)
     np.testing.assert_allclose(np.asarray(batched.cost), loop.cost, rtol=1e-10)
     np.testing.assert_array_equal(np.asarray(batched.converged), loop.converged)
     assert np.all(loop.converged) and np.all(loop.num_steps >= 1)
-    assert list(batched.message_text[:2]) == ["successful", "successful"]
+    assert np.all(np.asarray(batched.status == FitStatus.successful))
+    assert FitStatus[jax.tree_util.tree_map(lambda x: x[0], batched.status)] == "successful"
 
 
 # --------------------------------------------------------------------------------------
@@ -354,30 +318,35 @@ def test_degenerate_and_nonfinite_input():
     expect_degenerate = [False, True, True, True, False, False, False, False]
     expect_degenerate += [False] * (B - 8)
 
-    deg = np.asarray(fit_is_degenerate(src, dst, w))
+    deg = np.asarray(fit_is_degenerate(src, dst, weights=w, with_translation=True))
     assert deg[:6].tolist() == [False, True, True, True, False, False]
-    # without centring, a line that misses the origin does fix a rotation about it
-    deg = np.asarray(fit_is_degenerate(src, dst, w, center=False))
+    # without a translation (the default), a line that misses the origin does fix a
+    # rotation about it
+    deg = np.asarray(fit_is_degenerate(src, dst, weights=w))
     assert deg[:6].tolist() == [False, False, True, True, False, False]
     assert bool(fit_is_degenerate(good[:2], good[:2]))  # N < 3
     assert not bool(fit_is_degenerate(good, good))
     # a line through the origin is degenerate also without centring
-    assert bool(fit_is_degenerate(line - line[0], line - line[0], center=False))
+    assert bool(fit_is_degenerate(line - line[0], line - line[0]))
     # float32 uses its own tolerance
-    assert np.asarray(
-        fit_is_degenerate(src.astype(np.float32), dst.astype(np.float32), w.astype(np.float32))
-    )[:6].tolist() == [False, True, True, True, False, False]
+    deg32 = fit_is_degenerate(
+        src.astype(np.float32),
+        dst.astype(np.float32),
+        weights=w.astype(np.float32),
+        with_translation=True,
+    )
+    assert np.asarray(deg32)[:6].tolist() == [False, True, True, True, False, False]
 
-    res = fit_sim_batched(jnp.asarray(src), jnp.asarray(nan_dst), weights=jnp.asarray(w))
+    res = fit_rotation(src, nan_dst, weights=w, **SIM)
     assert np.asarray(res.degenerate).tolist() == expect_degenerate
     conv = np.asarray(res.converged)
     assert conv[[0, 4, 5]].all()
     assert not conv[6] and not conv[7]
-    code_nonfinite = [name for name, _ in FIT_MESSAGES].index("nonfinite_input")
-    assert np.asarray(res.message)[[6, 7]].tolist() == [code_nonfinite] * 2
+    invalid = np.asarray(res.status == FitStatus.nonfinite_input)
+    assert invalid.tolist() == [i in (6, 7) for i in range(B)]
     assert np.all(np.isnan(np.asarray(res.quat)[[6, 7]]))
     assert np.all(np.isnan(np.asarray(res.matrix)[[6, 7]]))
-    assert "inf or NaN" in res.message_text[6]
+    assert "inf or NaN" in FitStatus[FitStatus.nonfinite_input]
     # the good problems are unaffected by their bad neighbours
     assert np.all(angle_err(res.matrix[np.array([0, 4, 5])], rot) <= 1e-10)
     # degenerate problems still return proper rotations, never NaN
@@ -392,8 +361,11 @@ def test_degenerate_and_nonfinite_input():
         assert np.isclose(np.linalg.det(r), 1.0)
         q = np.asarray(horn(s, d))
         assert np.isclose(np.linalg.norm(q), 1.0)
-    _, t_c, s_c = umeyama(coincident, coincident @ rot.T)
+    # coincident src points: the scale is undefined (one rule for umeyama and the warm
+    # start of fit_rotation, which then starts at s = 1 and still fits)
+    _, t_c, s_c = umeyama(coincident, coincident @ rot.T, **SIM)
     assert np.isnan(float(s_c)) and np.all(np.isnan(np.asarray(t_c)))
+    assert np.isfinite(np.asarray(res.scale)[2]) and np.asarray(res.scale)[2] > 0
     # NaN in -> NaN out for the closed forms
     assert np.all(np.isnan(np.asarray(kabsch(good, nan_dst[6]))))
     assert np.all(np.isnan(np.asarray(horn(good, nan_dst[6]))))
@@ -402,19 +374,19 @@ def test_degenerate_and_nonfinite_input():
 def test_max_steps_and_custom_solver():
     """Failures are reported, not raised; any optimistix least-squares solver works."""
     rng = np.random.default_rng(14)
-    src = jnp.asarray(clouds(14)[0])
+    src = clouds(14)[0]
     rot = Rotation.from_rotvec([2.0, -1.0, 0.5]).as_matrix()
     dst = src @ rot.T + 0.05 * rng.normal(size=src.shape)
+    w = np.ones(N)
     ref = kabsch(src, dst)
-    ident = jnp.eye(3)
+    ident = np.eye(3)
     # from the identity (not the closed form) the solver needs several steps
-    starved = jax.jit(functools.partial(fit_rotation, max_steps=2))(src, dst, init=ident)
+    starved = fit_rotation(src, dst, weights=w, init=ident, max_steps=2)
     assert not bool(starved.converged)
-    code = [name for name, _ in FIT_MESSAGES].index("max_steps_reached")
-    assert int(starved.message) == code and int(starved.num_steps) == 2
-    assert starved.message_text.startswith("the solver reached `max_steps`")
+    assert bool(starved.status == FitStatus.max_steps_reached) and int(starved.num_steps) == 2
+    assert FitStatus[starved.status].startswith("the solver reached `max_steps`")
     solver = optx.Dogleg(rtol=1e-10, atol=1e-10)
-    res = jax.jit(functools.partial(fit_rotation, solver=solver))(src, dst, init=ident)
+    res = fit_rotation(src, dst, weights=w, init=ident, solver=solver)
     assert bool(res.converged) and int(res.num_steps) > 2
     assert float(angle_err(res.matrix, ref)) <= 1e-9
 
@@ -445,5 +417,26 @@ def test_shape_errors():
         fit_rotation(src, src, solver="lm")
     with pytest.raises(ValueError, match="fit_is_degenerate"):
         fit_is_degenerate(src, np.zeros((6, 3)))
+    # the options are keyword-only, weights included
+    for fn in (kabsch, horn, umeyama, fit_is_degenerate, fit_rotation):
+        with pytest.raises(TypeError):
+            fn(src, src, np.ones(5))
     # batch shapes broadcast (one src cloud, several dst clouds)
     assert kabsch(np.ones((5, 3)), np.ones((2, 5, 3))).shape == (2, 3, 3)
+
+
+def test_import_does_not_load_the_solvers():
+    """`import jaxrot` imports neither optimistix nor lineax (they load on the first
+    fit_rotation call)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import jaxrot, sys; "
+        "assert 'optimistix' not in sys.modules and 'lineax' not in sys.modules, "
+        "[m for m in sys.modules if m.startswith(('optimistix', 'lineax'))]"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([p for p in sys.path if p]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]

@@ -3,8 +3,9 @@ largest representable, points far from the origin, input that defines no fit (ne
 non-finite or all-zero weights, no points), empty batches, `pmap` and leak checking, eager
 calls (compiled once, constant memory) and what `converged` promises.
 
-Each (shape, dtype, option) combination of `fit_rotation` is one compilation, so the
-problems are batched: most tests use batches of B = 16 problems of N = 30 points.
+Each (shape, dtype, option) combination of `fit_rotation` is one compilation, so the fits
+go through the few signatures of tests/fitting_programs.py: single problems of N = 30
+points and batches of B = 16.
 """
 
 import os
@@ -20,21 +21,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._fitting._fit import (
-    FIT_MESSAGES,
-    fit_is_degenerate,
-    fit_rotation,
-    horn,
-    kabsch,
-    umeyama,
-)
+from jaxrot import FitStatus, fit_is_degenerate, fit_rotation, horn, kabsch, umeyama
 
+from .fitting_programs import B, N, each, ones_like_points, rigid
 from .helpers import assert_rotation_matrices
 
 jax.config.update("jax_enable_x64", True)
 
-B, N = 16, 30
-CODE = {name: i for i, (name, _) in enumerate(FIT_MESSAGES)}
+RIGID = dict(with_translation=True)
 ALL_DTYPES = (np.float16, ml_dtypes.bfloat16, np.float32, np.float64)
 DTYPE_IDS = ["float16", "bfloat16", "float32", "float64"]
 FLOAT_FIELDS = ("quat", "matrix", "translation", "scale", "cost", "rms")
@@ -59,8 +53,13 @@ def problems(seed, b=B, n=N, noise=0.01):
 
 
 def fit_rigid(src, dst, weights=None):
-    """The configuration shared by most tests here (one compilation per shape/dtype)."""
-    return fit_rotation(src, dst, weights=weights, with_translation=True)
+    """The configuration shared by most tests here: a batch of B problems."""
+    return rigid(src, dst, weights)
+
+
+def fit_rigid_each(src, dst):
+    """The same fit, one single-problem call per problem."""
+    return each(src, dst, ones_like_points(src), **RIGID)
 
 
 # --------------------------------------------------------------------------------------
@@ -93,15 +92,15 @@ def test_every_fit_at_every_magnitude(dtype):
     dst = (scale[:, None, None] * dst1).astype(dtype)
     assert np.all(np.isfinite(np64(src))) and np.all(np.isfinite(np64(dst)))
 
-    k = kabsch(src, dst, center=True)
-    q = horn(src, dst, center=True)
-    r_u, t_u, s_u = umeyama(src, dst)
-    deg = fit_is_degenerate(src, dst)
-    fit = fit_rigid(src, dst)
+    k = kabsch(src, dst, with_translation=True)
+    q = horn(src, dst, with_translation=True)
+    r_u, t_u, s_u = umeyama(src, dst, with_translation=True, with_scale=True)
+    deg = fit_is_degenerate(src, dst, with_translation=True)
+    fit = fit_rigid_each(src, dst)
     for x in (k, q, r_u, t_u, s_u, fit.quat, fit.matrix, fit.translation, fit.rms, fit.cost):
         assert x.dtype == np.dtype(dtype)
     assert not np.any(np.asarray(deg)) and not np.any(np.asarray(fit.degenerate))
-    assert np.all(np.asarray(fit.converged)), fit.message
+    assert np.all(np.asarray(fit.converged)), fit.status
 
     # magnitude does not matter: every problem equals the one nearest to unit size,
     # rescaled (where the rescaled value is a normal, finite number of the dtype)
@@ -128,7 +127,7 @@ def test_every_fit_at_every_magnitude(dtype):
         np.testing.assert_allclose(x[normal], expected[normal], rtol=2 * ulp, atol=0, err_msg=name)
 
     # the same answer as float64 on the same (rounded) input, to the dtype's precision
-    ref = fit_rigid(src1, dst1)
+    ref = jax.tree_util.tree_map(lambda x: x[0], fit_rigid_each(src1, dst1))
     tol = 1e-9 if dtype == np.float64 else 8 * ulp
     assert np.all(angle_err(fit.matrix, np.broadcast_to(ref.matrix, (b, 3, 3))) <= tol)
     assert np.all(angle_err(k, np.broadcast_to(ref.matrix, (b, 3, 3))) <= tol)
@@ -143,9 +142,9 @@ def test_degenerate_far_from_origin():
     same as `fit_is_degenerate`."""
     s = np.random.default_rng(0).normal(size=(20, 3))
     # the issue's examples: a 50 m scan at an Earth-centred offset; a shifted cloud
-    assert not bool(fit_is_degenerate(50 * s + 6.4e6, 50 * s + 6.4e6))
-    shifted = s + 1e5
-    res = fit_rotation(shifted, shifted @ np.asarray(jaxrot.rx(0.5)).T + 1, with_translation=True)
+    assert not bool(fit_is_degenerate(50 * s + 6.4e6, 50 * s + 6.4e6, with_translation=True))
+    shifted = np.random.default_rng(0).normal(size=(N, 3)) + 1e5
+    res = rigid(shifted, shifted @ np.asarray(jaxrot.rx(0.5)).T + 1)
     assert not bool(res.degenerate) and float(angle_err(res.matrix, jaxrot.rx(0.5))) < 1e-9
 
     rng = np.random.default_rng(1)
@@ -165,7 +164,7 @@ def test_degenerate_far_from_origin():
     dst = np.einsum("ij,bnj->bni", rot, src) + np.array([3.0, -1.0, 2.0])
     for k in (-900, 0, 900):  # the test is invariant to magnitude
         f = np.ldexp(1.0, k)
-        deg = np.asarray(fit_is_degenerate(f * src, f * dst))
+        deg = np.asarray(fit_is_degenerate(f * src, f * dst, with_translation=True))
         assert deg.tolist() == expect, (k, deg)
         res = fit_rigid(f * src, f * dst)
         assert np.asarray(res.degenerate).tolist() == expect, k
@@ -179,29 +178,34 @@ def test_degenerate_far_from_origin():
         (1.0, 2.0**900, 2.0**-1000),
         (3.0, 1e-7, 1e300),
     ]:
-        deg = fit_is_degenerate(f_src * src, f_dst * dst, f_w * w)
+        deg = fit_is_degenerate(f_src * src, f_dst * dst, weights=f_w * w, **RIGID)
         assert np.asarray(deg).tolist() == expect, (f_src, f_dst, f_w)
     # float32: its own tolerance (1e-5), the same classes at offsets it resolves (0, 1e3)
     src32, dst32 = src[:8].astype(np.float32), dst[:8].astype(np.float32)
-    assert np.asarray(fit_is_degenerate(src32, dst32)).tolist() == expect[:8]
+    assert np.asarray(fit_is_degenerate(src32, dst32, **RIGID)).tolist() == expect[:8]
     # points equal up to rounding far from the origin: flagged, without centring too
     jitter = 6.4e6 + 1e-9 * rng.normal(size=(N, 3))
+    assert bool(fit_is_degenerate(jitter, jitter, **RIGID))
     assert bool(fit_is_degenerate(jitter, jitter))
-    assert bool(fit_is_degenerate(jitter, jitter, center=False))
 
 
-@pytest.mark.parametrize("batch", [(), (1,), (3, 1, 2, 1)], ids=["0d", "1", "3x1x2x1"])
+@pytest.mark.parametrize("batch", [(), (1, 16), (4, 1, 2, 2)], ids=["0d", "1x16", "4x1x2x2"])
 def test_batch_shapes(batch):
     """Any leading batch shape: the same results as in a flat batch (to rounding: the
-    vectorised kernels differ), every field shaped like the batch; a single dst
-    broadcasts against the batch of src."""
+    vectorised kernels differ from the single-problem one), every field shaped like the
+    batch; a single dst broadcasts against the batch of src. (Batches of one size share
+    one compiled program: fit_rotation flattens them before it.)"""
     size = int(np.prod(batch))
     src, dst, _ = problems(8)  # (B, N, 3): the flat batch shares its compilation
     flat = fit_rigid(src, dst)
     src, dst = src[:size], dst[:size]
     shaped = fit_rigid(src.reshape(batch + (N, 3)), dst.reshape(batch + (N, 3)))
-    for f in FLOAT_FIELDS + ("converged", "message", "degenerate"):
-        x, y = np.asarray(getattr(shaped, f)), np.asarray(getattr(flat, f))[:size]
+    fields = {f: (getattr(shaped, f), getattr(flat, f)) for f in FLOAT_FIELDS}
+    fields["converged"] = (shaped.converged, flat.converged)
+    fields["degenerate"] = (shaped.degenerate, flat.degenerate)
+    fields["status"] = (shaped.status._value, flat.status._value)
+    for f, (x, y) in fields.items():
+        x, y = np.asarray(x), np.asarray(y)[:size]
         assert x.shape == batch + y.shape[1:], f
         np.testing.assert_allclose(np64(x).reshape(y.shape), np64(y), rtol=1e-13, err_msg=f)
     k = kabsch(src.reshape(batch + (N, 3)), dst[0])  # dst broadcasts
@@ -214,6 +218,8 @@ def test_batch_shapes(batch):
         batch,
     ]
     assert fit_is_degenerate(src.reshape(batch + (N, 3)), dst[0]).shape == batch
+    fit = fit_rotation(src.reshape(batch + (N, 3)), dst[0], weights=np.ones(N), **RIGID)
+    assert fit.matrix.shape == batch + (3, 3) and fit.status._value.shape == batch
 
 
 # --------------------------------------------------------------------------------------
@@ -223,7 +229,8 @@ def test_batch_shapes(batch):
 
 def test_one_rule_for_bad_weights_and_values():
     """A negative, NaN or inf weight, all-zero weights or a non-finite point: NaN from
-    every fitter (fit_rotation: code 4 with a message naming the causes);
+    every fitter (fit_rotation: `FitStatus.nonfinite_input`, whose message names the
+    causes);
     fit_is_degenerate says True for negative and all-zero weights (no rotation is
     determined) and False for inf/NaN. Neighbours in the batch are unaffected."""
     src, dst, _ = problems(3)
@@ -252,12 +259,13 @@ def test_one_rule_for_bad_weights_and_values():
     expect_degenerate = np.zeros(B, bool)
     expect_degenerate[[1, 4, 8, 9]] = True
 
+    sim = dict(with_translation=True, with_scale=True)
     outs = {
-        "kabsch": kabsch(src, dst, w),
-        "horn": horn(src, dst, w),
-        "umeyama R": umeyama(src, dst, w)[0],
-        "umeyama t": umeyama(src, dst, w)[1],
-        "umeyama s": umeyama(src, dst, w)[2],
+        "kabsch": kabsch(src, dst, weights=w),
+        "horn": horn(src, dst, weights=w),
+        "umeyama R": umeyama(src, dst, weights=w, **sim)[0],
+        "umeyama t": umeyama(src, dst, weights=w, **sim)[1],
+        "umeyama s": umeyama(src, dst, weights=w, **sim)[2],
     }
     fit = fit_rigid(src, dst, w)
     outs.update({f"fit {f}": getattr(fit, f) for f in FLOAT_FIELDS})
@@ -265,12 +273,12 @@ def test_one_rule_for_bad_weights_and_values():
         x = np64(x).reshape(B, -1)
         assert np.all(np.isnan(x[invalid])), name
         assert np.all(np.isfinite(x[~invalid])), name
-    assert np.all(np.asarray(fit.message)[invalid] == CODE["nonfinite_input"])
+    assert np.asarray(fit.status == FitStatus.nonfinite_input).tolist() == invalid.tolist()
     assert not np.any(np.asarray(fit.converged)[invalid])
     assert np.all(np.asarray(fit.converged)[~invalid])
-    text = fit.message_text[1]
+    text = FitStatus[jax.tree_util.tree_map(lambda x: x[1], fit.status)]
     assert "negative weight" in text and "non-finite" in text and "loss_scale" in text
-    deg = np.asarray(fit_is_degenerate(src, dst, w))
+    deg = np.asarray(fit_is_degenerate(src, dst, weights=w, **RIGID))
     assert deg.tolist() == expect_degenerate.tolist()
     assert np.asarray(fit.degenerate).tolist() == expect_degenerate.tolist()
     # the valid problems are those of the same batch with every problem repaired
@@ -286,25 +294,27 @@ def test_one_rule_for_bad_weights_and_values():
         np.testing.assert_array_equal(np64(scaled.matrix), np64(ref.matrix))
         np.testing.assert_allclose(np64(scaled.cost) / f, np64(ref.cost), rtol=1e-15)
         np.testing.assert_array_equal(
-            np64(kabsch(src_ok, dst_ok, f * w_ok)), np64(kabsch(src_ok, dst_ok, w_ok))
+            np64(kabsch(src_ok, dst_ok, weights=f * w_ok)),
+            np64(kabsch(src_ok, dst_ok, weights=w_ok)),
         )
     np.testing.assert_array_equal(
-        np64(outs["kabsch"])[valid], np64(kabsch(src_ok, dst_ok, w_ok))[valid]
+        np64(outs["kabsch"])[valid], np64(kabsch(src_ok, dst_ok, weights=w_ok))[valid]
     )
 
 
 def test_no_points_and_empty_batches():
-    """N = 0 defines no fit (NaN, code 4, degenerate), for every loss, eagerly and under
-    jit; an empty batch gives empty results, and its gradient is an empty array."""
+    """N = 0 defines no fit (NaN, `FitStatus.nonfinite_input`, degenerate), for every loss,
+    eagerly and under jit; an empty batch gives empty results, and its gradient is an
+    empty array."""
     empty = jnp.zeros((0, 3))
     for loss in ("l2", "huber", "cauchy"):
         res = fit_rotation(empty, empty, loss=loss)
-        assert int(res.message) == CODE["nonfinite_input"] and bool(res.degenerate)
+        assert bool(res.status == FitStatus.nonfinite_input) and bool(res.degenerate)
         assert np.all(np.isnan(np64(res.matrix))) and not bool(res.converged)
     res = jax.jit(lambda s, d: fit_rotation(s, d, loss="huber"))(empty, empty)
-    assert int(res.message) == CODE["nonfinite_input"] and np.isnan(float(res.rms))
+    assert bool(res.status == FitStatus.nonfinite_input) and np.isnan(float(res.rms))
     res = fit_rotation(jnp.zeros((2, 0, 3)), jnp.zeros((2, 0, 3)), loss="huber")
-    assert np.asarray(res.message).tolist() == [CODE["nonfinite_input"]] * 2
+    assert np.asarray(res.status == FitStatus.nonfinite_input).tolist() == [True] * 2
     assert np.all(np.isnan(np64(kabsch(empty, empty))))
     assert np.all(np.isnan(np64(horn(empty, empty))))
     assert all(np.all(np.isnan(np64(x))) for x in umeyama(empty, empty))
@@ -312,9 +322,9 @@ def test_no_points_and_empty_batches():
 
     batch = jnp.ones((0, 5, 3))
     res = fit_rotation(batch, batch)
-    assert res.matrix.shape == (0, 3, 3) and res.message.shape == (0,)
+    assert res.matrix.shape == (0, 3, 3) and res.status._value.shape == (0,)
     assert kabsch(batch, batch).shape == (0, 3, 3) and horn(batch, batch).shape == (0, 4)
-    assert [x.shape for x in umeyama(batch, batch)] == [(0, 3, 3), (0, 3), (0,)]
+    assert [x.shape for x in umeyama(batch, batch, with_scale=True)] == [(0, 3, 3), (0, 3), (0,)]
     assert fit_is_degenerate(batch, batch).shape == (0,)
     grad = jax.grad(lambda s: jnp.sum(fit_rotation(s, s[..., ::-1]).rms))(batch)
     assert grad.shape == (0, 5, 3)
@@ -378,11 +388,11 @@ def test_eager_calls_compile_once_and_run_in_constant_memory():
             compiles.append(event)
 
     jax.monitoring.register_event_duration_secs_listener(listener)
-    src, dst, _ = problems(5, b=1, n=7)
+    src, dst, _ = problems(5, b=1)
     src, dst = src[0], dst[0]
 
     def calls():
-        fit_rotation(src, dst, with_translation=True).quat.block_until_ready()
+        rigid(src, dst).quat.block_until_ready()
         jax.grad(lambda d: fit_rotation(src, d).rms)(dst).block_until_ready()
         kabsch(src, dst).block_until_ready()
         fit_is_degenerate(src, dst).block_until_ready()
@@ -407,10 +417,11 @@ def test_eager_calls_compile_once_and_run_in_constant_memory():
 
 @pytest.mark.parametrize(("loss", "tol"), [("cauchy", 1e-14), ("huber", 1e-16)])
 def test_converged_means_the_tolerances_are_met(loss, tol):
-    """Robust fits with outliers, solved from the closed form and from a perturbed start:
-    where both report `converged`, the solutions agree to the tolerance asked for (plus
-    rounding). A tolerance below rounding (1e-16) is reported as not met (code 6), never
-    as a plausible success; no other failure occurs."""
+    """Robust fits with outliers, solved from the true rotation and from a perturbed start
+    (one compiled single-problem program for both): where both report `converged`, the
+    solutions agree to the tolerance asked for (plus rounding). A tolerance below
+    rounding (1e-16) is reported as not met (`tolerance_not_met`), never as a plausible
+    success; no other failure occurs."""
     src, dst, rot = problems(6, noise=0.01)
     rng = np.random.default_rng(7)
     dst[:, :6] = rng.uniform(-2, 2, size=(B, 6, 3))  # 20% outliers
@@ -420,24 +431,25 @@ def test_converged_means_the_tolerances_are_met(loss, tol):
     w[:, 10:12] = 0.0  # zero weights are ignored (and keep the Jacobian finite)
     opts = dict(loss=loss, loss_scale=0.05, with_translation=True, with_scale=True)
 
-    @jax.jit
-    def both(s, d, w, init):
-        return (
-            fit_rotation(s, d, weights=w, rtol=tol, atol=tol, **opts),
-            fit_rotation(s, d, weights=w, init=init, rtol=tol, atol=tol, **opts),
-        )
+    def fits(init):
+        out = [
+            fit_rotation(src[i], dst[i], weights=w[i], init=init[i], rtol=tol, atol=tol, **opts)
+            for i in range(B)
+        ]
+        return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *out)
 
-    a, b = both(src, dst, w, start)
+    a, b = fits(rot), fits(start)
+    ok = (FitStatus.successful, FitStatus.tolerance_not_met)
+    for res in (a, b):
+        ours = np.zeros(B, bool)
+        for item in ok:
+            ours |= np.asarray(res.status == item)
+        assert np.all(ours)
     conv = np.asarray(a.converged & b.converged)
-    assert set(np.asarray(a.message).tolist()) | set(np.asarray(b.message).tolist()) <= {
-        CODE["successful"],
-        CODE["tolerance_not_met"],
-    }
     assert conv.sum() >= B // 4
     diff = angle_err(a.matrix, b.matrix)[conv]
     assert np.all(diff <= 10 * tol + 2e-15), diff.max()
     t_diff = np.abs(np64(a.translation) - np64(b.translation)).max(-1)[conv]
     assert np.all(t_diff <= 10 * tol + 4e-15), t_diff.max()
-    code = np.asarray(a.message)
-    assert np.all(np.asarray(a.converged) == (code == 0))
+    assert np.all(np.asarray(a.converged) == np.asarray(a.status == FitStatus.successful))
     assert_rotation_matrices(a.matrix, 1e-12)

@@ -12,26 +12,45 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 import jaxrot
-from jaxrot._fitting._fit import _g_squared, _rho, fit_rotation, horn, kabsch, umeyama
+from jaxrot import fit_rotation, horn, kabsch, umeyama
+from jaxrot._fitting._losses import g_squared, rho
 
 jax.config.update("jax_enable_x64", True)
 
 
-def directional_fd_check(value_and_grad, args, h, rtol, atol, seed=0, n_dirs=2):
-    """Compare grad . v with (f(x + h v) - f(x - h v)) / 2h for random v, per argument."""
+def directional_fd_check(value_and_grad, args, h, rtol, atol, seed=0, n_dirs=2, rows=None):
+    """Compare grad . v with (f(x + h v) - f(x - h v)) / 2h for random v, per argument.
+
+    `value_and_grad` returns a scalar and its gradients, or a vector of K values and their
+    Jacobians (K leading rows; `rows` picks the ones checked), so that several functions
+    share one compiled program."""
     rng = np.random.default_rng(seed)
-    _, grads = value_and_grad(*args)
+
+    def as_rows(value, grads):
+        value = np.atleast_1d(np.asarray(value))
+        grads = [
+            np.asarray(g).reshape((len(value),) + np.shape(x))
+            for g, x in zip(grads, args, strict=True)
+        ]
+        keep = list(range(len(value))) if rows is None else list(rows)
+        return value[keep], [g[keep] for g in grads]
+
+    _, grads = as_rows(*value_and_grad(*args))
     for i, (x, g) in enumerate(zip(args, grads, strict=True)):
-        assert np.all(np.isfinite(np.asarray(g))), f"argument {i}: non-finite gradient"
+        assert np.all(np.isfinite(g)), f"argument {i}: non-finite gradient"
         for _ in range(n_dirs):
             v = rng.normal(size=np.shape(x))
             plus = list(args)
             minus = list(args)
             plus[i] = x + h * v
             minus[i] = x - h * v
-            fd = (float(value_and_grad(*plus)[0]) - float(value_and_grad(*minus)[0])) / (2 * h)
-            ad = float(np.sum(np.asarray(g) * v))
-            assert abs(ad - fd) <= atol + rtol * abs(fd), f"argument {i}: AD {ad} vs FD {fd}"
+            f_plus = as_rows(*value_and_grad(*plus))[0]
+            f_minus = as_rows(*value_and_grad(*minus))[0]
+            fd = (f_plus - f_minus) / (2 * h)
+            ad = np.tensordot(g, v, axes=np.ndim(v))
+            assert np.all(np.abs(ad - fd) <= atol + rtol * np.abs(fd)), (
+                f"argument {i}: AD {ad} vs FD {fd}"
+            )
 
 
 def problem(seed, n=20, outliers=4):
@@ -49,29 +68,25 @@ def test_closed_form_gradients_match_fd():
     rng = np.random.default_rng(1)
     p_mat, p_vec = rng.normal(size=(3, 3)), rng.normal(size=3)
 
-    def f_kabsch(s, d, w):
-        return jnp.sum(kabsch(s, d, w) * p_mat)
+    def f_all(s, d, w):
+        """kabsch, horn and umeyama (similarity), each projected to a scalar."""
+        f_kabsch = jnp.sum(kabsch(s, d, weights=w) * p_mat)
+        f_horn = jnp.sum(jaxrot.quat_to_matrix(horn(s, d, weights=w)) * p_mat)
+        r, t, sc = umeyama(s, d, weights=w, with_translation=True, with_scale=True)
+        f_umeyama = jnp.sum(r * p_mat) + t @ p_vec + sc
+        return jnp.stack([f_kabsch, f_horn, f_umeyama])
 
-    def f_horn(s, d, w):
-        return jnp.sum(jaxrot.quat_to_matrix(horn(s, d, w)) * p_mat)
-
-    def f_umeyama(s, d, w):
-        r, t, sc = umeyama(s, d, w)
-        return jnp.sum(r * p_mat) + t @ p_vec + sc
-
-    for f in (f_kabsch, f_horn, f_umeyama):
-        vg = jax.jit(jax.value_and_grad(f, argnums=(0, 1, 2)))
-        directional_fd_check(vg, (src, dst, w), h=1e-6, rtol=1e-6, atol=1e-8)
+    # one compiled program per shape: the values and the Jacobian of all three
+    vg = jax.jit(lambda *a: (f_all(*a), jax.jacrev(f_all, argnums=(0, 1, 2))(*a)))
+    directional_fd_check(vg, (src, dst, w), h=1e-6, rtol=1e-6, atol=1e-8)
 
     # Repeated singular values (an isotropic cloud): jnp.linalg.svd's own derivative is
-    # NaN here, the rotation is smooth, and so is ours.
+    # NaN here, the rotation is smooth, and so is ours (kabsch and horn).
     iso = np.concatenate([np.eye(3), -np.eye(3)])
     rot = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
     iso_dst = iso @ rot.T
     ones = np.ones(6)
-    for f in (f_kabsch, f_horn):
-        vg = jax.jit(jax.value_and_grad(f, argnums=(0, 1, 2)))
-        directional_fd_check(vg, (iso, iso_dst, ones), h=1e-6, rtol=1e-6, atol=1e-8)
+    directional_fd_check(vg, (iso, iso_dst, ones), h=1e-6, rtol=1e-6, atol=1e-8, rows=(0, 1))
     naive = jax.grad(lambda d: jnp.sum(jnp.linalg.svd(iso.T @ d)[0] * p_mat))(iso_dst)
     assert not np.all(np.isfinite(np.asarray(naive)))  # the problem we work around
 
@@ -125,21 +140,21 @@ def test_robust_residual_weights():
     x = np.concatenate([[0.0, 1e-12, 1e-7, 5e-6, 7e-6, 1e-3], np.linspace(0.01, 50, 200)])
     xj = jnp.asarray(x)
     cauchy = np.where(x > 0, np.log1p(x) / np.where(x > 0, x, 1.0), 1.0)
-    np.testing.assert_allclose(np.asarray(_g_squared("cauchy", xj)), cauchy, rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(g_squared("cauchy", xj)), cauchy, rtol=1e-14)
     huber = np.where(x > 1, (2 * np.sqrt(x) - 1) / np.where(x > 1, x, 1.0), 1.0)
-    np.testing.assert_allclose(np.asarray(_g_squared("huber", xj)), huber, rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(g_squared("huber", xj)), huber, rtol=1e-14)
     c = 0.7
     r = np.sqrt(x) * c
     rho_huber = np.where(r <= c, 0.5 * r * r, c * (r - 0.5 * c))
     np.testing.assert_allclose(
-        np.asarray(_rho("huber", jnp.asarray(r * r), c)), rho_huber, rtol=1e-13, atol=1e-300
+        np.asarray(rho("huber", jnp.asarray(r * r), c)), rho_huber, rtol=1e-13, atol=1e-300
     )
     rho_cauchy = 0.5 * c * c * np.log1p(r * r / (c * c))
     np.testing.assert_allclose(
-        np.asarray(_rho("cauchy", jnp.asarray(r * r), c)), rho_cauchy, rtol=1e-13, atol=1e-300
+        np.asarray(rho("cauchy", jnp.asarray(r * r), c)), rho_cauchy, rtol=1e-13, atol=1e-300
     )
     for loss, slope0 in (("cauchy", -0.5), ("huber", 0.0)):
-        d0 = jax.grad(functools.partial(_g_squared, loss))(0.0)
+        d0 = jax.grad(functools.partial(g_squared, loss))(0.0)
         assert float(d0) == slope0
 
 

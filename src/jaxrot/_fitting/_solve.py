@@ -318,7 +318,7 @@ def _fit_single(
     y0 = _start_unknowns(r0, t0, s0, mu_src, mu_dst, length, **flags)
     # centred with the stop-gradient centroids, from the differentiable points, so that
     # the gradient flows into src and dst
-    args = (src - mu_src, dst - mu_dst, w, c, base)
+    args = (src - mu_src[None, :], dst - mu_dst[None, :], w, c, base)
     y, num_steps, status = _solve(
         y0, args, solver=solver, max_steps=max_steps, rtol=rtol, atol=atol, loss=loss, **flags
     )
@@ -517,9 +517,11 @@ def fit_rotation(
     i.e. the tolerances asked for are met (otherwise `status` is
     `FitStatus.tolerance_not_met`: the tolerances are finer than rounding allows).
 
-    Compiled once per configuration and shape: an eager call runs one cached program (the
-    options are static, the arrays traced), so loops of eager calls (and of eager
-    `jax.grad` through it) neither recompile nor grow in memory.
+    Compiled once per configuration, number of points and number of problems (batches
+    are flattened before the compiled program, so every batch shape of one size shares
+    it): an eager call runs one cached program (the options are static, the arrays
+    traced), so loops of eager calls (and of eager `jax.grad` through it) neither
+    recompile nor grow in memory. Problems without points (N = 0) are not solved.
 
     Nothing raises at run time (the solve uses `throw=False`): failures show up in
     `converged` / `status`, so this is safe under `jax.vmap`, `jax.pmap` and `jax.jit`.
