@@ -337,7 +337,8 @@ def test_degenerate_and_nonfinite_input():
     )
     assert np.asarray(deg32)[:6].tolist() == [False, True, True, True, False, False]
 
-    res = fit_rotation(src, nan_dst, weights=w, **SIM)
+    # the batched rigid fit (the signature of tests/test_fitting_classes.py)
+    res = fit_rotation(src, nan_dst, weights=w, with_translation=True)
     assert np.asarray(res.degenerate).tolist() == expect_degenerate
     conv = np.asarray(res.converged)
     assert conv[[0, 4, 5]].all()
@@ -365,7 +366,9 @@ def test_degenerate_and_nonfinite_input():
     # start of fit_rotation, which then starts at s = 1 and still fits)
     _, t_c, s_c = umeyama(coincident, coincident @ rot.T, **SIM)
     assert np.isnan(float(s_c)) and np.all(np.isnan(np.asarray(t_c)))
-    assert np.isfinite(np.asarray(res.scale)[2]) and np.asarray(res.scale)[2] > 0
+    sim = fit_rotation(coincident, coincident @ rot.T, weights=np.ones(N), **SIM)
+    assert abs(float(sim.scale) - 1.0) <= 1e-12 and bool(sim.degenerate)
+    assert np.all(np.isfinite(np.asarray(sim.matrix)))
     # NaN in -> NaN out for the closed forms
     assert np.all(np.isnan(np.asarray(kabsch(good, nan_dst[6]))))
     assert np.all(np.isnan(np.asarray(horn(good, nan_dst[6]))))
