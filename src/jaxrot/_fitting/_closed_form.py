@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .._numerics._checks import check_flag
+from .._numerics._safe import guarded
 from .._representations._linalg import polar_rotation, top_eigenvector
 from .._representations._quaternion import (
     quat_canonicalize,
@@ -45,8 +46,9 @@ def _prepared(src, dst, w):
 def _kabsch_jit(src, dst, w, batch, with_translation):
     ok, src, dst, w, _, _ = _prepared(*broadcast_problems(src, dst, w, batch))
     h = weighted_moments(src, dst, w, with_translation)[-1]
-    h = jnp.where(ok[..., None, None], h, jnp.eye(3, dtype=h.dtype))
-    return jnp.where(ok[..., None, None], polar_rotation(h), jnp.nan)
+    # an invalid problem's (zero) H is swapped for I, so its derivative stays finite
+    eye = jnp.broadcast_to(jnp.eye(3, dtype=h.dtype), h.shape)
+    return guarded(ok[..., None, None], polar_rotation, h, jnp.nan, safe=eye)
 
 
 def kabsch(
@@ -124,9 +126,13 @@ def _horn_jit(src, dst, w, batch, with_translation):
     ok, src, dst, w, _, _ = _prepared(*broadcast_problems(src, dst, w, batch))
     wsafe, _, _, src_c, dst_c, _ = weighted_moments(src, dst, w, with_translation)
     n = horn_matrix(src_c, dst_c, w / wsafe[..., None])
-    n = jnp.where(ok[..., None, None], n, jnp.eye(4, dtype=n.dtype))
-    q = quat_canonicalize(top_eigenvector(n))
-    return jnp.where(ok[..., None], q, jnp.nan)
+
+    def rotation(n):  # as a row, (..., 1, 4), to share the condition of n, (..., 4, 4)
+        return quat_canonicalize(top_eigenvector(n))[..., None, :]
+
+    # an invalid problem's N is swapped for I, so its derivative stays finite
+    eye = jnp.broadcast_to(jnp.eye(4, dtype=n.dtype), n.shape)
+    return guarded(ok[..., None, None], rotation, n, jnp.nan, safe=eye)[..., 0, :]
 
 
 def horn(
