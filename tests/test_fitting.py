@@ -22,6 +22,7 @@ jax.config.update("jax_enable_x64", True)
 
 
 def angle_err(r1, r2):
+    r1, r2 = np.broadcast_arrays(np.asarray(r1), np.asarray(r2))  # batches made explicit
     return np.asarray(jaxrot.matrix_distance(jnp.asarray(r1), jnp.asarray(r2)), np.float64)
 
 

@@ -39,7 +39,8 @@ def np64(x):
 
 
 def angle_err(r1, r2):
-    return np64(jaxrot.matrix_distance(jnp.asarray(np64(r1)), jnp.asarray(np64(r2))))
+    r1, r2 = np.broadcast_arrays(np64(r1), np64(r2))  # batches made explicit
+    return np64(jaxrot.matrix_distance(jnp.asarray(r1), jnp.asarray(r2)))
 
 
 def problems(seed, b=B, n=N, noise=0.01):
