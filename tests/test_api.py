@@ -21,9 +21,9 @@ FUNCTIONS = [n for n in PUBLIC if inspect.isfunction(getattr(jaxrot, n))]
 CLASSES = [n for n in PUBLIC if inspect.isclass(getattr(jaxrot, n))]
 
 # Parameters with a default that are arguments, not options (see
-# test_options_are_keyword_only): `dyadic(x, u)`, `quat_mean(q, w)`, `kabsch(src, dst, w)`,
-# `quat_random(key, (3,))`, `euler_to_matrix(a, "zyx")`.
-POSITIONAL_OPTIONS = {"seq", "u", "weights", "shape"}
+# test_options_are_keyword_only): `dyadic(x, u)`, `quat_random(key, (3,))`,
+# `euler_to_matrix(a, "zyx")`. `weights` and `dtype` are options: keyword-only.
+POSITIONAL_OPTIONS = {"seq", "u", "shape"}
 # Required parameters that are not arrays (so need no jaxtyping annotation).
 NON_ARRAY_PARAMETERS = {"key", "rotation", "so3"}
 JAXTYPING = re.compile(r"\b(Float|Shaped|Bool|Int|Integer|UInt|Real|Num|Inexact|Complex|Key)\[")

@@ -136,7 +136,7 @@ def test_quat_mean_errors():
     with pytest.raises(ValueError, match="quat_mean"):
         jaxrot.quat_mean(V4)  # no N axis
     with pytest.raises(ValueError, match="quat_mean") as info:
-        jaxrot.quat_mean(np.zeros((5, 4)) + V4, np.ones(3))
+        jaxrot.quat_mean(np.zeros((5, 4)) + V4, weights=np.ones(3))
     assert "weights" in str(info.value)
 
 
@@ -429,18 +429,19 @@ FLAG_CASES = [
     ("so3_right_jacobian", (V3,), "degrees"),
     ("so3_left_jacobian_inv", (V3,), "degrees"),
     ("so3_right_jacobian_inv", (V3,), "degrees"),
-    ("kabsch", (P, P), "center"),
-    ("horn", (P, P), "center"),
+    ("kabsch", (P, P), "with_translation"),
+    ("horn", (P, P), "with_translation"),
+    ("umeyama", (P, P), "with_translation"),
     ("umeyama", (P, P), "with_scale"),
-    ("fit_is_degenerate", (P, P), "center"),
+    ("fit_is_degenerate", (P, P), "with_translation"),
     ("fit_rotation", (P, P), "with_translation"),
     ("fit_rotation", (P, P), "with_scale"),
 ]
 FLAG_NOT_YET_APPLIED: set[str] = set()
-# Under the import hook, _fitting's annotations (`center: bool`, `atol: float | None`)
-# reject the NumPy scalars `np.bool_(True)` and `np.float32(1e-3)` that `check_flag` and
-# `check_tolerance` accept: expected failures until _fitting uses `Flag` and `Tolerance`.
-FITTING_HOOK_REJECTS = {"kabsch", "horn", "umeyama", "fit_is_degenerate", "fit_rotation"}
+# Functions whose annotations reject NumPy scalars (`np.bool_`, `np.float32`) that
+# `check_flag` and `check_tolerance` accept, under the import hook: none (every module
+# uses `Flag` and `Tolerance`).
+FITTING_HOOK_REJECTS: set[str] = set()
 _HOOK_XFAIL = pytest.mark.xfail(
     strict=True, reason="_fitting annotations reject NumPy scalars under the hook"
 )
@@ -451,7 +452,7 @@ TOLERANCE_CASES = [
     ("is_orthogonal", (M3,), "atol"),
     ("is_rotation", (M3,), "atol"),
     ("numerical_rank", (M3,), "rtol"),
-    ("fit_is_degenerate", (P, P), "atol"),
+    ("fit_is_degenerate", (P, P), "rtol"),
     ("fit_rotation", (P, P), "rtol"),
     ("fit_rotation", (P, P), "atol"),
     ("identify_euler_convention", (M3, V3), "atol"),

@@ -55,5 +55,5 @@ def test_matrix_to_quat_still_accepts_near_rotations():
 @pytest.mark.parametrize("weights", [[0.0, 0.0], [1.0, -0.5]])
 def test_quat_mean_without_a_meaningful_weighting_is_nan(weights):
     q = jnp.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
-    assert np.all(np.isnan(jaxrot.quat_mean(q, jnp.asarray(weights))))
-    assert np.all(np.isfinite(jaxrot.quat_mean(q, jnp.array([1.0, 0.0]))))
+    assert np.all(np.isnan(jaxrot.quat_mean(q, weights=jnp.asarray(weights))))
+    assert np.all(np.isfinite(jaxrot.quat_mean(q, weights=jnp.array([1.0, 0.0]))))

@@ -374,7 +374,9 @@ def test_quat_mean_vs_scipy(dtype):
     qs *= np.where(rng.uniform(size=(20, 30, 1)) < 0.5, -1.0, 1.0)
     w = rng.uniform(0.1, 2.0, size=(20, 30))
     for weights in (None, w):
-        got = jaxrot.quat_mean(qs.astype(dtype), None if weights is None else weights.astype(dtype))
+        got = jaxrot.quat_mean(
+            qs.astype(dtype), weights=None if weights is None else weights.astype(dtype)
+        )
         assert got.dtype == dtype and got.shape == (20, 4)
         assert_quat_canonical(got, "quat_mean")
         qs64 = rounded(qs, dtype)
@@ -419,7 +421,7 @@ def test_quat_mean_half_precision():
     args += [(q.astype(jnp.float32), v.astype(jnp.float32)) for q, v in args]
     args += [(q, -v) for q, v in args[:2]]
     # One compiled program for all the calls.
-    out = fast_jit(lambda xs: [jaxrot.quat_mean(q, v) for q, v in xs])(args)
+    out = fast_jit(lambda xs: [jaxrot.quat_mean(q, weights=v) for q, v in xs])(args)
     for i, half in enumerate(halves):
         got, want, bad = out[i], out[i + 2], out[i + 4]
         assert got.dtype == half and got.shape == (10, 4) and want.dtype == jnp.float32

@@ -688,7 +688,9 @@ def matrix_distance(
     return jnp.rad2deg(theta) if degrees else theta
 
 
-def quat_mean(q: RealArrayLike, weights: RealArrayLike | None = None) -> Float[Array, "*batch 4"]:
+def quat_mean(
+    q: RealArrayLike, *, weights: RealArrayLike | None = None
+) -> Float[Array, "*batch 4"]:
     r"""The chordal L2 mean of rotations over axis `-2` (Markley et al. 2007).
 
     $$\bar q = \arg\max_{|q| = 1} q^T M q, \qquad M = \sum_i w_i\, \hat q_i \hat q_i^T,$$
