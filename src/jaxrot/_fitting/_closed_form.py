@@ -95,7 +95,7 @@ def kabsch(
     src, dst, w, batch = check_points(fn, src, dst, weights)
     # Kabsch 1976 / Arun et al. 1987 / Umeyama 1991: argmax_R tr(Rᵀ H) over SO(3) is
     # U diag(1, 1, d) Vᵀ with d = det(U Vᵀ). Without the last-axis flip the maximiser over
-    # O(3) may be a reflection (det -1); diag(1, 1, -1) is the 3-D counterpart of the notes'
+    # O(3) may be a reflection (det -1); diag(1, 1, -1) is the 3-D counterpart of the plane
     # reflection T_alpha, composed in so that det R = +1 (see `project_to_rotation`).
     r = _kabsch_jit(
         *in_compute_dtype(src, dst, w),

@@ -78,7 +78,7 @@ def axis_angle_to_matrix(
     *,
     degrees: Flag = False,
 ) -> Float[Array, "*batch 3 3"]:
-    r"""The rotation by `angle` about `axis` (Rodrigues' formula, as in the notes).
+    r"""The rotation by `angle` about `axis` (Rodrigues' formula).
 
     $$R(\mathbf r, \alpha) = \cos\alpha\, I + (1 - \cos\alpha)\, D_{\mathbf r}
     + \sin\alpha\, S_{\mathbf r}, \qquad R(\mathbf r, \alpha)\,\mathbf r = \mathbf r,

@@ -88,7 +88,7 @@ def euler_to_matrix(
 
     In general `euler_to_matrix(a, "ijk") == R_k(a[2]) @ R_j(a[1]) @ R_i(a[0])` and
     `euler_to_matrix(a, "IJK") == R_i(a[0]) @ R_j(a[1]) @ R_k(a[2])`, with `R_x = rx` etc.
-    The notes' Euler angles about the 3rd and 1st axes, $R_3(\gamma) R_1(\beta) R_3(\alpha)$,
+    Classical Euler angles about the 3rd and 1st axes, $R_3(\gamma) R_1(\beta) R_3(\alpha)$,
     are `euler_to_matrix([α, β, γ], "zxz")`.
 
     **Arguments:**
@@ -276,10 +276,10 @@ def matrix_to_euler(
 def euler_variants(
     angles: RealArrayLike, seq: str = "xyz", *, degrees: Flag = False
 ) -> Float[Array, "*batch 4 3 3"]:
-    r"""The notes' four matrices for one set of angles: fixed or rotating axes, times
+    r"""The four matrices for one set of angles: fixed or rotating axes, times
     rotating the object or the reference frame.
 
-    For `seq = "xyz"` and angles $(\omega, \varphi, \kappa)$, in this order (the notes'):
+    For `seq = "xyz"` and angles $(\omega, \varphi, \kappa)$, in this order:
 
     - `[..., 0, :, :]` $= R(\omega, \varphi, \kappa) = R_3(\kappa) R_2(\varphi) R_1(\omega)$:
       fixed axes, object rotated; `euler_to_matrix(a, "xyz")`.

@@ -64,7 +64,7 @@ def vee(S: RealArrayLike) -> Float[Array, "*batch 3"]:
 
 
 def dyadic(x: RealArrayLike, u: RealArrayLike | None = None) -> Float[Array, "*batch n n"]:
-    r"""The dyadic (outer) product $x u^T$; with `u=None`, the notes' $D_x = x x^T$.
+    r"""The dyadic (outer) product $x u^T$; with `u=None`, $D_x = x x^T$.
 
     $$(x u^T)_{ij} = x_i u_j, \qquad D_x^T = D_x, \qquad D_x^2 = D_x \text{ for } \|x\| = 1.$$
 
@@ -99,7 +99,7 @@ def _check_square(fn: str, name: str, M):
 def is_orthogonal(M: RealArrayLike, *, atol: Tolerance = None) -> Bool[Array, "*batch"]:
     r"""Whether $M^T M = I$, entrywise within `atol`.
 
-    The notes' reflection $T_\alpha$ is orthogonal ($T_\alpha^T T_\alpha = I$) but
+    The plane reflection $T_\alpha$ of [`jaxrot.so2_reflection`][] is orthogonal ($T_\alpha^T T_\alpha = I$) but
     not a rotation ($\det T_\alpha = -1$); see [`jaxrot.is_rotation`][].
 
     **Arguments:**

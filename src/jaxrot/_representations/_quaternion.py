@@ -41,7 +41,7 @@ def _parts(q):
 
 
 def _hamilton(q, r):
-    """The notes' product q·r, no checks (broadcasts like jnp arithmetic)."""
+    """The Hamilton product q·r, no checks (broadcasts like jnp arithmetic)."""
     q0, q1, q2, q3 = _parts(q)
     r0, r1, r2, r3 = _parts(r)
     # Summed as (q0 r + q3 k r) + (q1 i r + q2 j r), the order of _hamilton_flips: the two
@@ -257,7 +257,7 @@ def quat_identity(
 
 
 def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
-    r"""The notes' $T_q$: left multiplication by $q$ as a matrix, $q \cdot r = T_q\, r$.
+    r"""The matrix $T_q$ of left multiplication by $q$ as a matrix, $q \cdot r = T_q\, r$.
 
     $$T_q = \begin{bmatrix} q_0 & -\mathbf q^T \\ \mathbf q & q_0 I + S_{\mathbf q} \end{bmatrix}
     = \begin{bmatrix} q_0 & -q_1 & -q_2 & -q_3 \\ q_1 & q_0 & -q_3 & q_2 \\
@@ -284,7 +284,7 @@ def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
 
 
 def quat_right_matrix(r: RealArrayLike) -> Float[Array, "*batch 4 4"]:
-    r"""The notes' $\hat T_r$: right multiplication by $r$ as a matrix, $q \cdot r = \hat T_r\, q$.
+    r"""The matrix $\hat T_r$ of right multiplication by $r$ as a matrix, $q \cdot r = \hat T_r\, q$.
 
     $$\hat T_r = \begin{bmatrix} r_0 & -\mathbf r^T \\ \mathbf r & r_0 I - S_{\mathbf r}
     \end{bmatrix} = \begin{bmatrix} r_0 & -r_1 & -r_2 & -r_3 \\ r_1 & r_0 & r_3 & -r_2 \\
@@ -356,7 +356,7 @@ def quat_rotate(q: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batch 3"]:
 
 
 def matrix_from_quat_parts(w, x, y, z, s):
-    """The notes' matrix form with s = 2/|q|² given (s = 2 for a unit quaternion)."""
+    """The rotation matrix of q (Euler–Rodrigues form) with s = 2/|q|² given (s = 2 for a unit quaternion)."""
     # s factored out of each entry: two multiplies fewer per entry, and XLA:CPU computes
     # each entry (of a stacked output) with its own copy of the arithmetic.
     xx, yy, zz = x * x, y * y, z * z
@@ -373,7 +373,7 @@ def matrix_from_quat_parts(w, x, y, z, s):
 
 
 def quat_to_matrix(q: RealArrayLike) -> Float[Array, "*batch 3 3"]:
-    r"""The rotation matrix of quaternions `(w, x, y, z)` (the notes' matrix form).
+    r"""The rotation matrix of quaternions `(w, x, y, z)` (the Euler–Rodrigues form).
 
     $$R(q) = \frac{1}{|q|^2}\left\{\mathbf q \mathbf q^T + (q_0 I + S_{\mathbf q})^2\right\}
     = \frac{1}{|q|^2}\begin{bmatrix}

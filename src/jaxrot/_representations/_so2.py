@@ -67,7 +67,7 @@ def so2_angle(R: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batc
 
 
 def so2_reflection(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 2 2"]:
-    r"""The notes' reflection $T_\alpha$: orthogonal, but $\det T_\alpha = -1$.
+    r"""The plane reflection $T_\alpha$: orthogonal, but $\det T_\alpha = -1$.
 
     $$T_\alpha = \begin{bmatrix} \cos\alpha & \sin\alpha \\ \sin\alpha & -\cos\alpha \end{bmatrix}
     = R_\alpha \operatorname{diag}(1, -1),$$
