@@ -255,7 +255,8 @@ def quat_rate_matrix(
 
     i.e. ω = 2 vec(q̇ q*) and ω = 2 vec(q* q̇). For any non-zero q the result is
     G(q/|q|)/|q| (the radial direction does not change R), so G Gᵀ = 4/|q|² I: three
-    equal singular values 2/|q|, rank 3 everywhere. Unlike Euler angles, quaternions have no singular configuration.
+    equal singular values 2/|q|, rank 3 everywhere. Unlike Euler angles, quaternions have no
+    singular configuration.
 
     **Arguments:**
 

@@ -99,7 +99,8 @@ def _check_square(fn: str, name: str, M):
 def is_orthogonal(M: RealArrayLike, *, atol: Tolerance = None) -> Bool[Array, "*batch"]:
     r"""Whether $M^T M = I$, entrywise within `atol`.
 
-    The plane reflection $T_\alpha$ of [`jaxrot.so2_reflection`][] is orthogonal ($T_\alpha^T T_\alpha = I$) but
+    The plane reflection $T_\alpha$ of [`jaxrot.so2_reflection`][] is orthogonal ($T_\alpha^T
+    T_\alpha = I$) but
     not a rotation ($\det T_\alpha = -1$); see [`jaxrot.is_rotation`][].
 
     **Arguments:**

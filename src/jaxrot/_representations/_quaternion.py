@@ -284,7 +284,8 @@ def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
 
 
 def quat_right_matrix(r: RealArrayLike) -> Float[Array, "*batch 4 4"]:
-    r"""The matrix $\hat T_r$ of right multiplication by $r$ as a matrix, $q \cdot r = \hat T_r\, q$.
+    r"""The matrix $\hat T_r$ of right multiplication by $r$ as a matrix, $q \cdot r = \hat
+    T_r\, q$.
 
     $$\hat T_r = \begin{bmatrix} r_0 & -\mathbf r^T \\ \mathbf r & r_0 I - S_{\mathbf r}
     \end{bmatrix} = \begin{bmatrix} r_0 & -r_1 & -r_2 & -r_3 \\ r_1 & r_0 & r_3 & -r_2 \\
