@@ -257,7 +257,7 @@ def quat_identity(
 
 
 def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
-    r"""The matrix $T_q$ of left multiplication by $q$ as a matrix, $q \cdot r = T_q\, r$.
+    r"""The matrix $T_q$ of left multiplication by $q$: $q \cdot r = T_q\, r$.
 
     $$T_q = \begin{bmatrix} q_0 & -\mathbf q^T \\ \mathbf q & q_0 I + S_{\mathbf q} \end{bmatrix}
     = \begin{bmatrix} q_0 & -q_1 & -q_2 & -q_3 \\ q_1 & q_0 & -q_3 & q_2 \\
@@ -284,8 +284,7 @@ def quat_left_matrix(q: RealArrayLike) -> Float[Array, "*batch 4 4"]:
 
 
 def quat_right_matrix(r: RealArrayLike) -> Float[Array, "*batch 4 4"]:
-    r"""The matrix $\hat T_r$ of right multiplication by $r$ as a matrix, $q \cdot r = \hat
-    T_r\, q$.
+    r"""The matrix $\hat T_r$ of right multiplication by $r$: $q \cdot r = \hat T_r\, q$.
 
     $$\hat T_r = \begin{bmatrix} r_0 & -\mathbf r^T \\ \mathbf r & r_0 I - S_{\mathbf r}
     \end{bmatrix} = \begin{bmatrix} r_0 & -r_1 & -r_2 & -r_3 \\ r_1 & r_0 & r_3 & -r_2 \\
@@ -357,7 +356,7 @@ def quat_rotate(q: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batch 3"]:
 
 
 def matrix_from_quat_parts(w, x, y, z, s):
-    """The rotation matrix of q (Euler–Rodrigues form) with s = 2/|q|² given (s = 2 for a unit quaternion)."""
+    """The rotation matrix of q (Euler–Rodrigues form), s = 2/|q|² given (2 for unit q)."""
     # s factored out of each entry: two multiplies fewer per entry, and XLA:CPU computes
     # each entry (of a stacked output) with its own copy of the arithmetic.
     xx, yy, zz = x * x, y * y, z * z
