@@ -10,6 +10,7 @@ import pytest
 
 import jaxrot
 
+from . import registry
 from .helpers import INVALID_SEQS
 
 V3 = np.zeros(3)
@@ -23,62 +24,28 @@ BAD = {  # expected trailing shape -> (a wrong input, the shape string it must r
     "(..., 3, 3)": (np.zeros((2, 3, 4)), "(2, 3, 4)"),
     "(..., 2, 2)": (np.zeros((3, 3)), "(3, 3)"),
     "(..., n, n)": (np.zeros((3, 2)), "(3, 2)"),
+    "(..., N, 4)": (np.zeros(3), "(3,)"),
 }
 
-# (function, valid arguments, {index of the argument to break: expected trailing shape})
-CASES = [
-    ("skew", (V3,), {0: "(..., 3)"}),
-    ("vee", (M3,), {0: "(..., 3, 3)"}),
-    ("is_orthogonal", (M3,), {0: "(..., n, n)"}),
-    ("is_rotation", (M3,), {0: "(..., n, n)"}),
-    ("project_to_rotation", (M3,), {0: "(..., n, n)"}),
-    ("so2_angle", (M2,), {0: "(..., 2, 2)"}),
-    ("so2_to_complex", (M2,), {0: "(..., 2, 2)"}),
-    ("euler_to_matrix", (V3,), {0: "(..., 3)"}),
-    ("matrix_to_euler", (M3,), {0: "(..., 3, 3)"}),
-    ("euler_to_quat", (V3,), {0: "(..., 3)"}),
-    ("quat_to_euler", (V4,), {0: "(..., 4)"}),
-    ("euler_variants", (V3,), {0: "(..., 3)"}),
-    ("small_angle_matrix", (V3,), {0: "(..., 3)"}),
-    ("euler_is_gimbal_locked", (V3,), {0: "(..., 3)"}),
-    ("axis_angle_to_matrix", (V3 + 1, 0.5), {0: "(..., 3)"}),
-    ("matrix_to_axis_angle", (M3,), {0: "(..., 3, 3)"}),
-    ("rotvec_to_matrix", (V3,), {0: "(..., 3)"}),
-    ("matrix_to_rotvec", (M3,), {0: "(..., 3, 3)"}),
-    ("axis_angle_to_quat", (V3 + 1, 0.5), {0: "(..., 3)"}),
-    ("quat_to_axis_angle", (V4,), {0: "(..., 4)"}),
-    ("rotvec_to_quat", (V3,), {0: "(..., 3)"}),
-    ("quat_to_rotvec", (V4,), {0: "(..., 4)"}),
-    ("quat_multiply", (V4, V4), {0: "(..., 4)", 1: "(..., 4)"}),
-    ("quat_conjugate", (V4,), {0: "(..., 4)"}),
-    ("quat_inverse", (V4,), {0: "(..., 4)"}),
-    ("quat_norm", (V4,), {0: "(..., 4)"}),
-    ("quat_normalize", (V4,), {0: "(..., 4)"}),
-    ("quat_left_matrix", (V4,), {0: "(..., 4)"}),
-    ("quat_right_matrix", (V4,), {0: "(..., 4)"}),
-    ("quat_rotate", (V4, V3), {0: "(..., 4)", 1: "(..., 3)"}),
-    ("quat_to_matrix", (V4,), {0: "(..., 4)"}),
-    ("matrix_to_quat", (M3,), {0: "(..., 3, 3)"}),
-    ("quat_canonicalize", (V4,), {0: "(..., 4)"}),
-    ("quat_to_xyzw", (V4,), {0: "(..., 4)"}),
-    ("quat_from_xyzw", (V4,), {0: "(..., 4)"}),
-    ("quat_slerp", (V4, V4, 0.5), {0: "(..., 4)", 1: "(..., 4)"}),
-    ("quat_distance", (V4, V4), {0: "(..., 4)", 1: "(..., 4)"}),
-    ("matrix_distance", (M3, M3), {0: "(..., 3, 3)", 1: "(..., 3, 3)"}),
-    ("quat_mean", (np.stack([V4, V4]),), {0: "(..., 4)"}),
-]
-
+# Every array argument of the registry with a trailing shape: (function, its valid example
+# arguments, the index of the argument to break, the expected trailing shape).
 SHAPE_CASES = [
-    pytest.param(name, args, i, exp, id=f"{name}-arg{i}")
-    for name, args, bad in CASES
-    for i, exp in bad.items()
+    pytest.param(entry.name, registry.example(entry), i, arg.expects, id=f"{entry.name}-arg{i}")
+    for entry in registry.ENTRIES
+    for i, arg in registry.array_args(entry)
+    if arg.expects is not None
 ]
 
 
 @pytest.mark.parametrize("name,args,i,expected", SHAPE_CASES)
 def test_wrong_trailing_shape(name, args, i, expected):
     fn = getattr(jaxrot, name)
-    fn(*args)  # the valid call works
+    # The valid call works: it traces (where it can be traced; shape errors are raised
+    # while tracing), else it runs.
+    if registry.REGISTRY[name].jit:
+        jax.eval_shape(fn, *args)
+    else:
+        fn(*args)
     arg_name = list(inspect.signature(fn).parameters)[i]
     bad, got = BAD[expected]
     args = list(args)
@@ -274,18 +241,6 @@ def test_nan_is_not_a_rotation():
 # --------------------------------------------------------------------------------------
 
 P = np.random.default_rng(0).normal(size=(5, 3))
-FIT_CASES = [
-    ("kabsch", (P, P)),
-    ("horn", (P, P)),
-    ("umeyama", (P, P)),
-    ("fit_rotation", (P, P)),
-    ("fit_is_degenerate", (P, P)),
-]
-MY_CASES = [
-    ("identify_euler_convention", (M3, V3)),
-    ("to_scipy", (V4,)),
-    ("to_jaxlie", (V4,)),
-]
 # _fitting reads its points with `as_float(x, name)` without `fn=`: the coordinator passes
 # `fn=` there (see the cli helper's report); then these must pass and the marker goes.
 FN_NOT_YET_NAMED: set[str] = set()
@@ -300,8 +255,11 @@ KIND_CASES = [
         if name in FN_NOT_YET_NAMED
         else (),
     )
-    for name, args, _ in [*CASES, *((n, a, None) for n, a in FIT_CASES + MY_CASES)]
-    for i in range(len(args))
+    for entry in registry.ENTRIES
+    for name, args in [(entry.name, registry.example(entry))]
+    # Every real array argument (a complex one is valid complex).
+    for i, arg in registry.array_args(entry)
+    if not registry.KINDS[arg.kind].complex
 ]
 
 
@@ -310,11 +268,14 @@ def test_wrong_kind_of_input_names_function_and_argument(name, args, i):
     fn = getattr(jaxrot, name)
     arg_name = list(inspect.signature(fn).parameters)[i]
     valid = np.asarray(args[i], dtype=np.float64)
-    for bad, what in (
+    bads = [
         (valid + 0j, "complex128"),  # complex
         (valid.astype(str), str(valid.astype(str).dtype)),  # a string array
         (None, "None"),
-    ):
+    ]
+    if registry.REGISTRY[name].args[i].optional:
+        bads.pop()  # None is valid: the argument is optional
+    for bad, what in bads:
         broken = list(args)
         broken[i] = bad
         with pytest.raises(TypeError) as info:
@@ -441,10 +402,21 @@ def test_every_tolerance_option_is_registered():
     assert have == {(n, o) for n, _, o in TOLERANCE_CASES}
 
 
+def _valid_call(name, *args, **options):
+    """A valid call works: it traces (options are checked while tracing; `jax.eval_shape`
+    runs nothing, so fit_rotation's solver is not run), or runs where it cannot be
+    traced."""
+    fn = getattr(jaxrot, name)
+    if registry.REGISTRY[name].jit:
+        jax.eval_shape(lambda *a: fn(*a, **options), *args)
+    else:
+        fn(*args, **options)
+
+
 @pytest.mark.parametrize("name,args,option", TOLERANCE_CASES, ids=lambda c: str(c))
 def test_tolerance_options_take_only_finite_nonnegative_numbers(name, args, option):
     fn = getattr(jaxrot, name)
-    fn(*args, **{option: np.float32(1e-3)})
+    _valid_call(name, *args, **{option: np.float32(1e-3)})
     for bad, err in (
         (-1e-3, ValueError),
         (np.nan, ValueError),
@@ -476,7 +448,7 @@ def test_tolerance_options_take_only_finite_nonnegative_numbers(name, args, opti
 def test_boolean_options_take_only_bools(name, args, option):
     fn = getattr(jaxrot, name)
     assert option in inspect.signature(fn).parameters
-    fn(*args, **{option: np.bool_(True)})  # NumPy bools are fine
+    _valid_call(name, *args, **{option: np.bool_(True)})  # NumPy bools are fine
     for bad in ("no", 1, None):
         with pytest.raises(TypeError) as info:
             fn(*args, **{option: bad})

@@ -1,5 +1,5 @@
 """Batch shapes (), (1,), (3, 1, 2, 1), broadcasting, jit, vmap and dtypes, for every
-public function.
+public function of the registry (`tests/registry.py`) that takes batches.
 
 To keep compilation cheap, all functions are run together: one jitted program per batch
 shape, checked element by element against the unbatched (shape `()`) program.
@@ -12,140 +12,96 @@ import pytest
 
 import jaxrot
 
-from .helpers import BATCH_SHAPES, assert_close, sp_quat_to_matrix
+from . import registry
+from .helpers import BATCH_SHAPES, assert_close, fast_jit
 
-# name -> (function, argument kinds, output trailing shapes (one per output))
-SPECS = {
-    "skew": (jaxrot.skew, ("v3",), ((3, 3),)),
-    "vee": (jaxrot.vee, ("m33",), ((3,),)),
-    "dyadic": (jaxrot.dyadic, ("v3", "v3b"), ((3, 3),)),
-    "dyadic_self": (lambda x: jaxrot.dyadic(x), ("v3",), ((3, 3),)),
-    "is_orthogonal": (jaxrot.is_orthogonal, ("m33",), ((),)),
-    "is_rotation": (jaxrot.is_rotation, ("m33",), ((),)),
-    "project_to_rotation": (jaxrot.project_to_rotation, ("m33n",), ((3, 3),)),
-    "so2_matrix": (jaxrot.so2_matrix, ("ang",), ((2, 2),)),
-    "so2_angle": (jaxrot.so2_angle, ("m22",), ((),)),
-    "so2_reflection": (jaxrot.so2_reflection, ("ang",), ((2, 2),)),
-    "so2_to_complex_re": (lambda R: jnp.real(jaxrot.so2_to_complex(R)), ("m22",), ((),)),
-    "so2_from_complex": (
-        lambda a, b: jaxrot.so2_from_complex(jax.lax.complex(a * 1.0, b * 1.0)),
-        ("ang", "ang2"),
-        ((2, 2),),
-    ),
-    "rx": (jaxrot.rx, ("ang",), ((3, 3),)),
-    "ry": (jaxrot.ry, ("ang",), ((3, 3),)),
-    "rz": (lambda a: jaxrot.rz(a, degrees=True), ("ang",), ((3, 3),)),
-    "euler_to_matrix_zyx": (lambda a: jaxrot.euler_to_matrix(a, "zyx"), ("e3",), ((3, 3),)),
-    "euler_to_matrix_XZX": (lambda a: jaxrot.euler_to_matrix(a, "XZX"), ("e3",), ((3, 3),)),
-    "matrix_to_euler_zyx": (lambda R: jaxrot.matrix_to_euler(R, "zyx"), ("m33",), ((3,),)),
-    "matrix_to_euler_XZX": (lambda R: jaxrot.matrix_to_euler(R, "XZX"), ("m33",), ((3,),)),
-    "euler_to_quat": (lambda a: jaxrot.euler_to_quat(a, "yxz"), ("e3",), ((4,),)),
-    "quat_to_euler": (lambda q: jaxrot.quat_to_euler(q, "ZYZ"), ("q4",), ((3,),)),
-    "euler_variants": (jaxrot.euler_variants, ("e3",), ((4, 3, 3),)),
-    "small_angle_matrix": (jaxrot.small_angle_matrix, ("e3",), ((3, 3),)),
-    "euler_is_gimbal_locked": (jaxrot.euler_is_gimbal_locked, ("e3",), ((),)),
-    "axis_angle_to_matrix": (jaxrot.axis_angle_to_matrix, ("v3", "ang"), ((3, 3),)),
-    "matrix_to_axis_angle": (jaxrot.matrix_to_axis_angle, ("m33",), ((3,), ())),
-    "rotvec_to_matrix": (jaxrot.rotvec_to_matrix, ("v3",), ((3, 3),)),
-    "matrix_to_rotvec": (jaxrot.matrix_to_rotvec, ("m33",), ((3,),)),
-    "axis_angle_to_quat": (jaxrot.axis_angle_to_quat, ("v3", "ang"), ((4,),)),
-    "quat_to_axis_angle": (jaxrot.quat_to_axis_angle, ("q4",), ((3,), ())),
-    "rotvec_to_quat": (jaxrot.rotvec_to_quat, ("v3",), ((4,),)),
-    "quat_to_rotvec": (jaxrot.quat_to_rotvec, ("q4",), ((3,),)),
-    "quat_multiply": (jaxrot.quat_multiply, ("q4", "q4b"), ((4,),)),
-    "quat_conjugate": (jaxrot.quat_conjugate, ("q4",), ((4,),)),
-    "quat_inverse": (jaxrot.quat_inverse, ("q4",), ((4,),)),
-    "quat_norm": (jaxrot.quat_norm, ("q4",), ((),)),
-    "quat_normalize": (jaxrot.quat_normalize, ("q4",), ((4,),)),
-    "quat_left_matrix": (jaxrot.quat_left_matrix, ("q4",), ((4, 4),)),
-    "quat_right_matrix": (jaxrot.quat_right_matrix, ("q4",), ((4, 4),)),
-    "quat_rotate": (jaxrot.quat_rotate, ("q4", "v3"), ((3,),)),
-    "quat_to_matrix": (jaxrot.quat_to_matrix, ("q4",), ((3, 3),)),
-    "matrix_to_quat": (jaxrot.matrix_to_quat, ("m33",), ((4,),)),
-    "quat_canonicalize": (jaxrot.quat_canonicalize, ("q4",), ((4,),)),
-    "quat_to_xyzw": (jaxrot.quat_to_xyzw, ("q4",), ((4,),)),
-    "quat_from_xyzw": (jaxrot.quat_from_xyzw, ("q4",), ((4,),)),
-    "quat_slerp": (jaxrot.quat_slerp, ("q4", "q4b", "t"), ((4,),)),
-    "quat_distance": (jaxrot.quat_distance, ("q4", "q4b"), ((),)),
-    "matrix_distance": (jaxrot.matrix_distance, ("m33", "m33b"), ((),)),
-    "quat_mean": (jaxrot.quat_mean, ("q54",), ((4,),)),
-    "quat_mean_weighted": (jaxrot.quat_mean, ("q54", "w5"), ((4,),)),
-    "quat_identity": (
-        lambda a: jaxrot.quat_identity(a.shape, dtype=(a * 1.0).dtype),
-        ("ang",),
-        ((4,),),
-    ),
+# case -> (registry entry, options beyond the entry's, number of arguments passed): every
+# batched registry entry, and a few more option values and shorter argument lists.
+CASES = {e.name: (e, {}, len(e.args)) for e in registry.ENTRIES if e.batch}
+VARIANTS = {
+    "rz_degrees": ("rz", {"degrees": True}, 1),
+    "euler_to_matrix_XZX": ("euler_to_matrix", {"seq": "XZX"}, 1),
+    "matrix_to_euler_XZX": ("matrix_to_euler", {"seq": "XZX"}, 1),
+    "dyadic_self": ("dyadic", {}, 1),
+    "quat_mean_unweighted": ("quat_mean", {}, 1),
 }
+CASES.update({k: (registry.REGISTRY[n], o, m) for k, (n, o, m) in VARIANTS.items()})
 
+# Functions whose batch shape is their `shape` option: given by that of an angle.
+SHAPE_OPTION = {
+    "quat_identity": lambda a: jaxrot.quat_identity(a.shape, dtype=(a * 1.0).dtype),
+}
 # Random draws differ between batch shapes: checked for shape and dtype only.
 RANDOM = {
-    "quat_random": (
-        lambda a: jaxrot.quat_random(jax.random.key(0), a.shape, dtype=(a * 1.0).dtype),
-        ("ang",),
-        ((4,),),
-    ),
+    "quat_random": lambda a: jaxrot.quat_random(jax.random.key(0), a.shape, dtype=(a * 1.0).dtype),
 }
+assert set(SHAPE_OPTION) | set(RANDOM) <= set(registry.REGISTRY)
 
 
 def _inputs(shape, seed=0, dtype=np.float64):
-    """One input of each kind for batch shape `shape`."""
-    rng = np.random.default_rng(seed)
-    n = int(np.prod(shape, dtype=int))
-
-    def quats(m):
-        q = rng.normal(size=(m, 4))
-        return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-    q4, q4b = quats(n), quats(n)
+    """Valid arguments of every case for batch shape `shape`, and an angle of that shape
+    for the `shape`-option functions."""
     x = {
-        "q4": q4.reshape(shape + (4,)),
-        "q4b": q4b.reshape(shape + (4,)),
-        "q54": quats(5 * n).reshape(shape + (5, 4)),
-        "w5": rng.uniform(0.1, 1.0, size=shape + (5,)),
-        "v3": rng.normal(size=shape + (3,)),
-        "v3b": rng.normal(size=shape + (3,)),
-        "e3": rng.uniform(-3, 3, size=shape + (3,)),
-        "ang": rng.uniform(-3, 3, size=shape),
-        "ang2": rng.uniform(-3, 3, size=shape),
-        "t": rng.uniform(0, 1, size=shape),
-        "m33": sp_quat_to_matrix(q4).reshape(shape + (3, 3)),
-        "m33b": sp_quat_to_matrix(q4b).reshape(shape + (3, 3)),
-        "m33n": rng.normal(size=shape + (3, 3)),
+        case: registry.example(entry, shape, seed=seed * 100 + i)[:n]
+        for i, (case, (entry, _, n)) in enumerate(CASES.items())
     }
-    a = rng.uniform(-3, 3, size=shape)
-    x["m22"] = np.stack(
-        [np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2
-    )
-    return {k: np.asarray(v, dtype) for k, v in x.items()}
+    x["_angle"] = (registry.sample("angle", shape, seed),)
+    return jax.tree_util.tree_map(lambda a: _cast(a, dtype), x)
 
 
-def _run_all(x, specs=None):
-    specs = ALL_SPECS if specs is None else specs
+def _cast(a, dtype):
+    """`a` in `dtype`; complex arguments in the complex type of that precision."""
+    if np.iscomplexobj(a):
+        return a.astype(np.complex64 if dtype == np.float32 else np.complex128)
+    return np.asarray(a, dtype)
+
+
+def _run_all(x, raw=False):
+    """Every case on its arguments: a tuple of outputs per case (complex ones as their
+    real and imaginary parts unless `raw`)."""
     out = {}
-    for name, (fn, kinds, _) in specs.items():
-        res = fn(*(x[k] for k in kinds))
-        out[name] = res if isinstance(res, tuple) else (res,)
+    for case, (entry, options, _) in CASES.items():
+        res = entry(*x[case], **options)
+        res = res if isinstance(res, tuple) else (res,)
+        if entry.out == "complex" and not raw:
+            res = tuple(p for r in res for p in (jnp.real(r), jnp.imag(r)))
+        out[case] = res
+    for name, fn in {**SHAPE_OPTION, **RANDOM}.items():
+        out[name] = (fn(*x["_angle"]),)
     return out
 
 
-ALL_SPECS = {**SPECS, **RANDOM}
-_run_all_jit = jax.jit(_run_all)
+# Every program here runs once on small inputs: compiled without backend optimisation.
+_run_all_jit = fast_jit(_run_all)
+
+
+def _trailing(case):
+    entry = CASES[case][0] if case in CASES else registry.REGISTRY[case]
+    if entry.out == "complex":
+        return tuple(t for t in entry.outputs for _ in range(2))
+    return entry.outputs
 
 
 def _check_shapes(out, shape):
-    for name, (_, _, trailing) in ALL_SPECS.items():
-        assert len(out[name]) == len(trailing), name
-        for res, tr in zip(out[name], trailing, strict=True):
-            assert res.shape == tuple(shape) + tr, f"{name}: shape {res.shape}, want {shape}+{tr}"
+    for name, res in out.items():
+        trailing = _trailing(name)
+        assert len(res) == len(trailing), name
+        for r, tr in zip(res, trailing, strict=True):
+            assert r.shape == tuple(shape) + tr, f"{name}: shape {r.shape}, want {shape}+{tr}"
+
+
+def _checked(out):
+    """The deterministic outputs (not the random draws)."""
+    return {k: v for k, v in out.items() if k not in RANDOM}
 
 
 def _check_elementwise(out, x, shape):
     """Each batch element equals the unbatched result on that element."""
     for idx in np.ndindex(*shape):
-        single = _run_all_jit({k: v[idx] for k, v in x.items()})
-        for name in SPECS:
-            for res, ref in zip(out[name], single[name], strict=True):
-                assert_close(np.asarray(res)[idx], ref, 1e-12, f"{name} element {idx}")
+        single = _run_all_jit(jax.tree_util.tree_map(lambda v, i=idx: v[i], x))
+        for name, res in _checked(out).items():
+            for r, ref in zip(res, single[name], strict=True):
+                assert_close(np.asarray(r)[idx], ref, 1e-12, f"{name} element {idx}")
 
 
 @pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
@@ -163,91 +119,93 @@ def test_batch_shapes_eager():
     out = _run_all(x)
     _check_shapes(out, shape)
     ref = _run_all_jit(x)
-    for name in SPECS:
-        for res, r in zip(out[name], ref[name], strict=True):
-            assert_close(res, r, 1e-12, f"{name} eager vs jit")
+    for name, res in _checked(out).items():
+        for r, rj in zip(res, ref[name], strict=True):
+            assert_close(r, rj, 1e-12, f"{name} eager vs jit")
 
 
 def test_vmap():
     """jit(vmap(f)) over the leading axis equals the batched call."""
     x = _inputs(BATCH_SHAPES[-1], seed=1)
     batched = _run_all_jit(x)
-    vmapped = jax.jit(jax.vmap(_run_all))(x)
-    for name in SPECS:
-        if name == "quat_identity":
+    vmapped = fast_jit(jax.vmap(_run_all))(x)
+    for name, res in _checked(vmapped).items():
+        if name in SHAPE_OPTION:
             continue  # its shape comes from the (unbatched) argument
-        for res, ref in zip(vmapped[name], batched[name], strict=True):
-            assert_close(res, ref, 1e-12, f"{name} jit(vmap)")
+        for r, ref in zip(res, batched[name], strict=True):
+            assert_close(r, ref, 1e-12, f"{name} jit(vmap)")
 
 
 def test_vmap_with_broadcast_argument():
     """vmap over one argument only (in_axes=(0, None))."""
-    q = _inputs(BATCH_SHAPES[-1], seed=3)["q4"]
-    r = _inputs((), seed=4)["q4"]
-    v = _inputs((), seed=5)["v3"]
-    got = jax.vmap(jaxrot.quat_multiply, in_axes=(0, None))(q, r)
-    assert_close(got, jaxrot.quat_multiply(q, r), 1e-14, "vmap quat_multiply")
-    got = jax.vmap(jaxrot.quat_rotate, in_axes=(0, None))(q, v)
-    assert_close(got, jaxrot.quat_rotate(q, v), 1e-14, "vmap quat_rotate")
+    q = registry.sample("quat", BATCH_SHAPES[-1], 3)
+    r = registry.sample("quat", (), 4)
+    v = registry.sample("vector", (), 5)
+
+    @fast_jit
+    def both(q, r, v):
+        return {
+            "vmap quat_multiply": jax.vmap(jaxrot.quat_multiply, in_axes=(0, None))(q, r),
+            "quat_multiply": jaxrot.quat_multiply(q, r),
+            "vmap quat_rotate": jax.vmap(jaxrot.quat_rotate, in_axes=(0, None))(q, v),
+            "quat_rotate": jaxrot.quat_rotate(q, v),
+        }
+
+    out = both(q, r, v)
+    for name in ("quat_multiply", "quat_rotate"):
+        assert_close(out["vmap " + name], out[name], 1e-14, "vmap " + name)
 
 
-# case -> (the SPECS entry, {argument kind: its shape}); every case broadcasts to (3, 2).
+# case -> (registry entry, {argument: its batch shape}); every case broadcasts to (3, 2).
 BROADCAST = {
-    "quat_multiply": ("quat_multiply", {"q4": (3, 1, 4), "q4b": (2, 4)}),
-    "quat_rotate": ("quat_rotate", {"q4": (3, 1, 4), "v3": (2, 3)}),
-    "quat_rotate_one_q": ("quat_rotate", {"q4": (4,), "v3": (3, 2, 3)}),
-    "quat_distance": ("quat_distance", {"q4": (3, 1, 4), "q4b": (2, 4)}),
-    "quat_slerp": ("quat_slerp", {"q4": (3, 1, 4), "q4b": (2, 4), "t": ()}),
-    "quat_slerp_t": ("quat_slerp", {"q4": (3, 1, 4), "q4b": (4,), "t": (2,)}),
-    "matrix_distance": ("matrix_distance", {"m33": (3, 1, 3, 3), "m33b": (2, 3, 3)}),
-    "axis_angle_to_matrix": ("axis_angle_to_matrix", {"v3": (3, 1, 3), "ang": (2,)}),
-    "axis_angle_to_quat": ("axis_angle_to_quat", {"v3": (3, 1, 3), "ang": (2,)}),
-    "dyadic": ("dyadic", {"v3": (3, 1, 3), "v3b": (2, 3)}),
+    "quat_multiply": ("quat_multiply", {"q": (3, 1), "r": (2,)}),
+    "quat_rotate": ("quat_rotate", {"q": (3, 1), "v": (2,)}),
+    "quat_rotate_one_q": ("quat_rotate", {"q": (), "v": (3, 2)}),
+    "quat_distance": ("quat_distance", {"q": (3, 1), "r": (2,)}),
+    "quat_slerp": ("quat_slerp", {"q0": (3, 1), "q1": (2,), "t": ()}),
+    "quat_slerp_t": ("quat_slerp", {"q0": (3, 1), "q1": (), "t": (2,)}),
+    "matrix_distance": ("matrix_distance", {"R1": (3, 1), "R2": (2,)}),
+    "axis_angle_to_matrix": ("axis_angle_to_matrix", {"axis": (3, 1), "angle": (2,)}),
+    "axis_angle_to_quat": ("axis_angle_to_quat", {"axis": (3, 1), "angle": (2,)}),
+    "dyadic": ("dyadic", {"x": (3, 1), "u": (2,)}),
+    "quat_mean": ("quat_mean", {"q": (3, 1), "weights": (2,)}),
 }
-_TRAILING = {"q4": (4,), "q4b": (4,), "v3": (3,), "v3b": (3,), "m33": (3, 3), "m33b": (3, 3)}
 
 
 def _broadcast_args():
-    rng = np.random.default_rng(6)
     args = {}
-    for case, (_, kinds) in BROADCAST.items():
-        xs = {}
-        for kind, shape in kinds.items():
-            a = rng.normal(size=shape)
-            if _TRAILING.get(kind) == (4,):
-                a /= np.linalg.norm(a, axis=-1, keepdims=True)
-            elif _TRAILING.get(kind) == (3, 3):
-                a = np.linalg.qr(a)[0]
-            elif kind == "t":
-                a = rng.uniform(0, 1, size=shape)
-            xs[kind] = a
-        args[case] = xs
+    for i, (case, (name, shapes)) in enumerate(BROADCAST.items()):
+        entry = registry.REGISTRY[name]
+        assert [a.name for a in entry.args] == list(shapes), case
+        args[case] = tuple(
+            registry.sample(a.kind, shapes[a.name], 10 * i + j) for j, a in enumerate(entry.args)
+        )
     return args
 
 
 def _run_cases(args):
-    out = {}
-    for case, (spec, _) in BROADCAST.items():
-        fn, order, _ = SPECS[spec]
-        out[case] = fn(*(args[case][k] for k in order))
-    return out
+    return {case: registry.REGISTRY[name](*args[case]) for case, (name, _) in BROADCAST.items()}
 
 
 def test_broadcasting():
     """E.g. quat_multiply of (3, 1, 4) with (2, 4) gives (3, 2, 4), whose element [i, j] is
     the product of the broadcast elements. With and without jit."""
     args = _broadcast_args()
-    got_jit = jax.jit(_run_cases)(args)
+    got_jit = fast_jit(_run_cases)(args)
     got_eager = _run_cases(args)
     base = _inputs((), seed=8)
-    for case, (spec, kinds) in BROADCAST.items():
+    for case, (name, _) in BROADCAST.items():
+        entry = registry.REGISTRY[name]
         assert got_jit[case].shape[:2] == (3, 2), f"{case}: {got_jit[case].shape}"
         assert_close(got_eager[case], got_jit[case], 1e-14, f"{case}: eager vs jit")
-        full = {k: np.broadcast_to(args[case][k], (3, 2) + _TRAILING.get(k, ())) for k in kinds}
+        full = [
+            np.broadcast_to(a, (3, 2) + registry.KINDS[arg.kind].core)
+            for a, arg in zip(args[case], entry.args, strict=True)
+        ]
         for i, j in np.ndindex(3, 2):
             # The unbatched composite (compiled once for shape ()) on the broadcast elements.
-            single = _run_all_jit({**base, **{k: v[i, j] for k, v in full.items()}})
-            assert_close(got_jit[case][i, j], single[spec][0], 1e-12, f"{case} [{i}, {j}]")
+            single = _run_all_jit({**base, name: tuple(a[i, j] for a in full)})
+            assert_close(got_jit[case][i, j], single[name][0], 1e-12, f"{case} [{i}, {j}]")
 
 
 @pytest.mark.parametrize("in_dtype", [np.float32, np.float64, np.int32])
@@ -258,29 +216,41 @@ def test_dtypes(in_dtype):
     """
     x = _inputs((2,), seed=7, dtype=np.float64)
     if in_dtype == np.int32:
-        x = {k: np.round(v).astype(np.int32) for k, v in x.items()}
+        x = jax.tree_util.tree_map(
+            lambda v: v if np.iscomplexobj(v) else np.round(v).astype(np.int32), x
+        )
         want = jnp.result_type(float)
     else:
-        x = {k: v.astype(in_dtype) for k, v in x.items()}
+        x = jax.tree_util.tree_map(lambda v: _cast(v, in_dtype), x)
         want = in_dtype
-    out = jax.eval_shape(_run_all, x)
+    out = jax.eval_shape(lambda x: _run_all(x, raw=True), x)
     for name, res in out.items():
+        kind = (CASES[name][0] if name in CASES else registry.REGISTRY[name]).out
         if name == "so2_from_complex" and in_dtype == np.int32:
             continue  # built from a complex number, not from the integers
         for r in res:
-            if name in ("is_orthogonal", "is_rotation", "euler_is_gimbal_locked"):
+            if kind == "bool":
                 assert r.dtype == jnp.bool_, name
+            elif kind == "int":
+                assert jnp.issubdtype(r.dtype, jnp.integer), name
+            elif kind == "complex":
+                # so2_to_complex keeps the precision: complex64 from float32, complex128
+                # from float64.
+                assert r.dtype == jnp.result_type(want, jnp.complex64), f"{name}: {r.dtype}"
             else:
                 assert r.dtype == want, f"{name}: {in_dtype.__name__} in, {r.dtype} out"
-    # so2_to_complex keeps the precision: complex64 from float32, complex128 from float64.
-    if in_dtype != np.int32:
-        z = jax.eval_shape(jaxrot.so2_to_complex, x["m22"])
-        assert z.dtype == (jnp.complex64 if in_dtype == np.float32 else jnp.complex128)
 
 
 def test_mixed_dtypes_promote():
     q32 = np.array([1.0, 0.0, 0.0, 0.0], np.float32)
     q64 = np.array([0.0, 1.0, 0.0, 0.0], np.float64)
-    assert jaxrot.quat_multiply(q32, q32).dtype == jnp.float32
-    assert jaxrot.quat_multiply(q32, q64).dtype == jnp.float64
-    assert jaxrot.quat_rotate(q32, np.ones(3, np.float32)).dtype == jnp.float32
+    out = jax.eval_shape(
+        lambda: (
+            jaxrot.quat_multiply(q32, q32),
+            jaxrot.quat_multiply(q32, q64),
+            jaxrot.quat_rotate(q32, np.ones(3, np.float32)),
+        )
+    )
+    assert out[0].dtype == jnp.float32
+    assert out[1].dtype == jnp.float64
+    assert out[2].dtype == jnp.float32

@@ -1,7 +1,8 @@
 """The `jaxrot` command line.
 
-A few runs go through a real subprocess (`python -m jaxrot`, and the console script when
-installed) to check exit codes, stdin and the absence of tracebacks end to end; the many
+A few runs go end to end through a fresh process (`python -m jaxrot`, run by runpy once per
+case in one subprocess, and the console script when installed) to check exit codes, stdin
+and the absence of tracebacks; the many
 small cases call `jaxrot._tools._cli.main(argv)` in-process, which is the same code path without
 paying for a fresh `import jax` each time.
 """
@@ -20,18 +21,51 @@ from scipy.spatial.transform import Rotation
 
 from jaxrot._tools._cli import main
 
+# Runs `python -m jaxrot` (runpy, as `-m` does) once per case inside one fresh process, so
+# that the end-to-end runs pay for one `import jax`: argv, a real text stdin (bytes under
+# it), the exit code from SystemExit, stdout and stderr, and the traceback that Python
+# would print for an exception that escapes. A JSON list of cases in, of results out.
+DRIVER = r"""
+import contextlib, io, json, runpy, sys, traceback
+cases = json.loads(sys.stdin.read())
+results = []
+for argv, stdin in cases:
+    out, err = io.StringIO(), io.StringIO()
+    sys.argv = ["jaxrot", *argv]
+    sys.stdin = io.TextIOWrapper(io.BytesIO((stdin or "").encode()), encoding="utf-8")
+    code = 0
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            runpy.run_module("jaxrot", run_name="__main__", alter_sys=True)
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+            if not isinstance(e.code, int) and e.code is not None:
+                print(e.code, file=sys.stderr)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+    results.append([code, out.getvalue(), err.getvalue()])
+sys.__stdout__.write(json.dumps(results))
+"""
 
-def run(*args, stdin=None):
-    """`python -m jaxrot ARGS` in a subprocess, on the CPU."""
+
+def run_many(*cases):
+    """`python -m jaxrot ARGS` for each (ARGS, stdin) case, in one subprocess on the CPU:
+    a CompletedProcess-like (returncode, stdout, stderr) per case."""
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    return subprocess.run(
-        [sys.executable, "-m", "jaxrot", *args],
-        input=stdin,
+    proc = subprocess.run(
+        [sys.executable, "-c", DRIVER],
+        input=json.dumps([[list(args), stdin] for args, stdin in cases]),
         capture_output=True,
         text=True,
         env=env,
-        timeout=120,
+        timeout=240,
     )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return [
+        subprocess.CompletedProcess(args, c, o, e)
+        for (args, _), (c, o, e) in zip(cases, json.loads(proc.stdout), strict=True)
+    ]
 
 
 def call(capsys, monkeypatch, *args, stdin=None):
@@ -52,57 +86,69 @@ def numbers(text):
 # --------------------------------------------------------------------------------------
 
 
-def test_subprocess_convert_and_help():
-    r = run("convert", "--from", "euler:xyz", "--to", "quat", "--degrees", "10", "20", "30")
+_ANGLES = [[10.0, 20.0, 30.0], [-5.0, 0.0, 90.0], [170.0, -80.0, 3.0]]
+# identify: the aerospace frame rotation (yaw, pitch, roll) read from JSON on stdin.
+_R_AERO = Rotation.from_euler("ZYX", [30, 20, 10], degrees=True).inv().as_matrix()
+# One of each path (our checks, stdin, argparse); test_bad_input covers the rest. The
+# JSON is nested beyond Python's recursion limit, which must not be an internal error.
+_DEEP = "[" * 100_000 + "]" * 100_000
+_BAD_RUNS = (
+    (["convert", "--from", "euler:xyz", "--to", "quat", "10", "20"], ""),  # wrong count
+    (["convert", "--from", "matrix", "--to", "quat", "-"], _DEEP),
+    (["frobnicate"], ""),
+)
+SUBPROCESS_CASES = (
+    (["convert", "--from", "euler:xyz", "--to", "quat", "--degrees", "10", "20", "30"], None),
+    (["--help"], None),
+    (["convert", "--help"], None),
+    *_BAD_RUNS,
+    (
+        ["convert", "--from", "euler:zyx", "--to", "matrix", "--degrees", "--json", "-"],
+        json.dumps(_ANGLES),
+    ),
+    (
+        ["identify", "--matrix", "-", "--degrees", "--json"],
+        json.dumps({"matrix": _R_AERO.tolist(), "angles": [30, 20, 10]}),
+    ),
+)
+
+
+@pytest.fixture(scope="module")
+def subprocess_runs():
+    """The end-to-end runs of the tests below, all in one subprocess."""
+    return run_many(*SUBPROCESS_CASES)
+
+
+def test_subprocess_convert_and_help(subprocess_runs):
+    r = subprocess_runs[0]
     assert r.returncode == 0, r.stderr
     xyzw = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_quat(canonical=True)
     np.testing.assert_allclose(numbers(r.stdout), np.roll(xyzw, 1), atol=1e-11)
 
-    r = run("--help")
+    r = subprocess_runs[1]
     assert r.returncode == 0
     assert "examples:" in r.stdout and "jaxrot convert --from euler:xyz" in r.stdout
-    r = run("convert", "--help")
+    r = subprocess_runs[2]
     assert r.returncode == 0 and "euler:SEQ" in r.stdout and "quat-xyzw" in r.stdout
 
 
-def test_subprocess_bad_input_is_one_line_exit_2():
-    # One of each path (our checks, stdin, argparse); test_bad_input covers the rest. The
-    # JSON is nested beyond Python's recursion limit, which must not be an internal error.
-    deep = "[" * 100_000 + "]" * 100_000
-    for args, stdin in (
-        (["convert", "--from", "euler:xyz", "--to", "quat", "10", "20"], ""),  # wrong count
-        (["convert", "--from", "matrix", "--to", "quat", "-"], deep),
-        (["frobnicate"], ""),
-    ):
-        r = run(*args, stdin=stdin)
+def test_subprocess_bad_input_is_one_line_exit_2(subprocess_runs):
+    for k, (args, _) in enumerate(_BAD_RUNS):
+        r = subprocess_runs[3 + k]
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         assert r.stdout == ""
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert "Traceback" not in r.stderr and "error" in r.stderr
 
 
-def test_subprocess_json_stdin_batch_and_identify():
-    angles = [[10.0, 20.0, 30.0], [-5.0, 0.0, 90.0], [170.0, -80.0, 3.0]]
-    r = run(
-        "convert",
-        "--from",
-        "euler:zyx",
-        "--to",
-        "matrix",
-        "--degrees",
-        "--json",
-        "-",
-        stdin=json.dumps(angles),
-    )
+def test_subprocess_json_stdin_batch_and_identify(subprocess_runs):
+    r = subprocess_runs[6]
     assert r.returncode == 0, r.stderr
     got = np.array(json.loads(r.stdout)["result"])
-    want = Rotation.from_euler("zyx", angles, degrees=True).as_matrix()
+    want = Rotation.from_euler("zyx", _ANGLES, degrees=True).as_matrix()
     np.testing.assert_allclose(got, want, atol=1e-14)
 
-    # identify: the aerospace frame rotation (yaw, pitch, roll) read from JSON on stdin.
-    R = Rotation.from_euler("ZYX", [30, 20, 10], degrees=True).inv().as_matrix()
-    stdin = json.dumps({"matrix": R.tolist(), "angles": [30, 20, 10]})
-    r = run("identify", "--matrix", "-", "--degrees", "--json", stdin=stdin)
+    r = subprocess_runs[7]
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
     assert d["found"]

@@ -11,6 +11,8 @@ from scipy.spatial.transform import Rotation
 import jaxrot
 from jaxrot._tools._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
 
+from .helpers import sp_from_quat, sp_quat_to_matrix
+
 
 def unit_quats(shape, seed=0):
     q = np.random.default_rng(seed).normal(size=(*shape, 4))
@@ -36,7 +38,7 @@ def test_xyzw_order_matches_scipy_and_ros():
     rot = Rotation.from_quat(unit_quats((50,)))
     xyzw = rot.as_quat()
     wxyz = jaxrot.quat_from_xyzw(xyzw)
-    np.testing.assert_allclose(jaxrot.quat_to_matrix(wxyz), rot.as_matrix(), atol=1e-14)
+    np.testing.assert_allclose(sp_quat_to_matrix(wxyz), rot.as_matrix(), atol=1e-14)
     np.testing.assert_allclose(jaxrot.quat_to_xyzw(wxyz), xyzw, atol=0)
 
 
@@ -63,12 +65,12 @@ def test_from_scipy_round_trip_and_canonical():
     q = from_scipy(rot)
     assert isinstance(q, jax.Array) and q.shape == (64, 4) and q.dtype == jnp.float64
     assert np.all(np.asarray(q[:, 0]) >= 0)
-    np.testing.assert_allclose(jaxrot.quat_to_matrix(q), rot.as_matrix(), atol=1e-14)
+    np.testing.assert_allclose(sp_quat_to_matrix(q), rot.as_matrix(), atol=1e-14)
     np.testing.assert_allclose(to_scipy(q).as_matrix(), rot.as_matrix(), atol=1e-14)
     # Composition agrees: scipy's a * b (b first) is quat_multiply(a, b).
     a, b = Rotation.random(2, random_state=2)
     np.testing.assert_allclose(
-        jaxrot.quat_to_matrix(jaxrot.quat_multiply(from_scipy(a), from_scipy(b))),
+        sp_quat_to_matrix(jaxrot.quat_multiply(from_scipy(a), from_scipy(b))),
         (a * b).as_matrix(),
         atol=1e-14,
     )
@@ -87,20 +89,22 @@ def test_jaxlie_round_trip_jit_vmap():
     q = jnp.asarray(unit_quats((8,), seed=3))
     so3 = to_jaxlie(q)
     assert isinstance(so3, jaxlie.SO3)
-    np.testing.assert_allclose(so3.as_matrix(), jaxrot.quat_to_matrix(q), atol=1e-14)
-    np.testing.assert_allclose(from_jaxlie(so3), jaxrot.quat_canonicalize(q), atol=1e-15)
+    np.testing.assert_allclose(so3.as_matrix(), sp_quat_to_matrix(q), atol=1e-14)
+    # canonical: w >= 0 (w != 0 for these)
+    q_canonical = np.asarray(q) * np.sign(np.asarray(q)[:, :1])
+    np.testing.assert_allclose(from_jaxlie(so3), q_canonical, atol=1e-15)
     # jaxlie's roll-pitch-yaw is Rz(yaw) Ry(pitch) Rx(roll): jaxrot's extrinsic "xyz".
     rpy = jaxlie.SO3.from_rpy_radians(0.1, -0.2, 0.3)
     np.testing.assert_allclose(
-        jaxrot.quat_to_matrix(from_jaxlie(rpy)),
-        jaxrot.euler_to_matrix([0.1, -0.2, 0.3], "xyz"),
+        sp_quat_to_matrix(from_jaxlie(rpy)),
+        Rotation.from_euler("xyz", [0.1, -0.2, 0.3]).as_matrix(),
         atol=1e-14,
     )
     # Traceable: under jit and vmap, and composition agrees with jaxlie's `@`.
     f = jax.jit(jax.vmap(lambda a, b: from_jaxlie(to_jaxlie(a) @ to_jaxlie(b))))
     np.testing.assert_allclose(
-        jaxrot.quat_to_matrix(f(q, q[::-1])),
-        jaxrot.quat_to_matrix(jaxrot.quat_multiply(q, q[::-1])),
+        sp_quat_to_matrix(f(q, q[::-1])),
+        (sp_from_quat(q) * sp_from_quat(q[::-1])).as_matrix(),
         atol=1e-14,
     )
     with pytest.raises(TypeError, match="jaxlie.SO3"):
@@ -158,21 +162,29 @@ DTYPES = (jnp.float16, jnp.bfloat16, jnp.float32, jnp.float64)
 SHAPES = ((), (1,), (3, 1, 2, 1), (0,), (3, 0), (0, 2), (2, 0, 1))
 
 
+@jax.jit
+def _jaxlie_every_shape(qs):
+    """to_jaxlie, from_jaxlie and jaxlie's as_matrix of each q, in one program."""
+    return [(to_jaxlie(q), from_jaxlie(to_jaxlie(q)), to_jaxlie(q).as_matrix()) for q in qs]
+
+
 @pytest.mark.parametrize("dtype", DTYPES, ids=lambda d: jnp.dtype(d).name)
 def test_scipy_and_jaxlie_every_dtype_and_shape(dtype):
     # (0, 4) in float64 used to give a Rotation whose every method raised "buffer source
     # array is read-only": SciPy kept the read-only NumPy view of the JAX buffer.
     for shape in SHAPES:
         q = jnp.asarray(unit_quats(shape, seed=len(shape)), dtype=dtype)
-        want = np.asarray(jaxrot.quat_to_matrix(q.astype(jnp.float64)))
+        # The reference: SciPy's matrix of q (rounded to dtype) in float64.
+        want = sp_quat_to_matrix(np.asarray(q, np.float64).reshape(-1, 4)).reshape(*shape, 3, 3)
         rot = to_scipy(q)
         assert rot.as_matrix().shape == (*shape, 3, 3)
         np.testing.assert_allclose(rot.as_matrix(), want, atol=1e-14)
         assert rot.inv().as_quat().shape == (*shape, 4)
         back = from_scipy(rot, dtype=dtype)
         assert back.shape == (*shape, 4) and back.dtype == dtype
+        back64 = np.asarray(back, np.float64).reshape(-1, 4)
         np.testing.assert_allclose(
-            np.asarray(jaxrot.quat_to_matrix(back.astype(jnp.float64))),
+            sp_quat_to_matrix(back64).reshape(*shape, 3, 3),
             want,
             atol=float(jnp.finfo(dtype).eps) * 4,
         )
@@ -180,14 +192,12 @@ def test_scipy_and_jaxlie_every_dtype_and_shape(dtype):
             assert from_scipy(rot).shape == (*shape, 4)
             assert from_scipy(Rotation.from_quat(np.zeros((*shape, 4)))).shape == (*shape, 4)
     jaxlie = pytest.importorskip("jaxlie")
-    for shape in SHAPES:
-        q = jnp.asarray(unit_quats(shape, seed=1), dtype=dtype)
-        so3 = to_jaxlie(q)
+    qs = [jnp.asarray(unit_quats(shape, seed=1), dtype=dtype) for shape in SHAPES]
+    for shape, (so3, back, matrix) in zip(SHAPES, _jaxlie_every_shape(qs), strict=True):
         assert isinstance(so3, jaxlie.SO3) and so3.wxyz.shape == (*shape, 4)
         assert so3.wxyz.dtype == dtype
-        back = from_jaxlie(so3)
         assert back.shape == (*shape, 4) and back.dtype == dtype
-        assert so3.as_matrix().shape == (*shape, 3, 3)
+        assert matrix.shape == (*shape, 3, 3)
 
 
 def test_to_scipy_undefined_quaternions_and_bad_options():

@@ -22,6 +22,8 @@ import pytest
 
 from jaxrot._numerics import _safe, _trig
 
+from .helpers import fast_jit
+
 ROOT = Path(__file__).resolve().parents[1]
 MP = mpmath.mp.clone()
 MP.prec = 320
@@ -140,12 +142,19 @@ def test_sincos_relative_error_near_zeros(dtype):
         assert max(rel) <= SINCOS_ULP * eps, max(rel) / eps
 
 
+@jax.jit
+def _sincos_many(*xs):
+    return [_trig.sincos(x) for x in xs]
+
+
 def test_sincos_special_values(dtype):
     sub = float(np.finfo(dtype).smallest_subnormal)
     x = jnp.asarray([0.0, -0.0, sub * 3, -sub, 1e-30, np.nan, np.inf, -np.inf], dtype)
+    nan_one = jnp.asarray([np.nan, 1.0], dtype)
+    *both, (s_nan, c_nan) = _sincos_many(x[:6], x, nan_one)
     # Without the infinities the Cody-Waite path runs, with them jnp.sin/jnp.cos.
-    for arr in (x[:6], x):
-        s, c = (np.asarray(v) for v in _trig.sincos(arr))
+    for s, c in both:
+        s, c = np.asarray(s), np.asarray(c)
         assert s[0] == 0 and not np.signbit(s[0])
         assert s[1] == 0 and np.signbit(s[1])
         # Subnormal and tiny arguments: sin x = x, kept exactly (also the subnormals).
@@ -153,31 +162,47 @@ def test_sincos_special_values(dtype):
         np.testing.assert_array_equal(c[:5], np.ones(5))
         assert np.isnan(s[5:]).all() and np.isnan(c[5:]).all()
     # NaN alone keeps the fast path, and stays NaN.
-    s, c = _trig.sincos(jnp.asarray([np.nan, 1.0], dtype))
+    s, c = np.asarray(s_nan), np.asarray(c_nan)
     assert np.isnan(s[0]) and np.isnan(c[0]) and s[1] == pytest.approx(np.sin(1.0), rel=1e-6)
 
 
-@pytest.mark.parametrize("shape", [(), (1,), (3, 1, 2, 1), (0,), (2, 0)])
-def test_sincos_atan2_shapes(dtype, shape):
-    x = jnp.asarray(np.random.default_rng(0).uniform(-4, 4, shape), dtype)
-    s, c = _trig.sincos(x)
-    a = _trig.atan2(x, 0.5 * x + 1)
-    assert s.shape == c.shape == a.shape == shape
-    assert s.dtype == c.dtype == a.dtype == dtype
+SHAPES = [(), (1,), (3, 1, 2, 1), (0,), (2, 0)]
+
+
+@fast_jit
+def _sincos_atan2_shapes(xs):
+    return [(*_trig.sincos(x), _trig.atan2(x, 0.5 * x + 1)) for x in xs]
+
+
+def test_sincos_atan2_shapes(dtype):
+    xs = [jnp.asarray(np.random.default_rng(0).uniform(-4, 4, sh), dtype) for sh in SHAPES]
+    for shape, (s, c, a) in zip(SHAPES, _sincos_atan2_shapes(xs), strict=True):
+        assert s.shape == c.shape == a.shape == shape
+        assert s.dtype == c.dtype == a.dtype == dtype
 
 
 def test_integer_arguments_differentiate():
     # An integer argument has a float0 tangent; the functions promote before their JVPs.
-    np.testing.assert_allclose(jax.grad(lambda x: _trig.atan2(1, x))(2.0), -0.2, rtol=1e-6)
-    np.testing.assert_allclose(jax.grad(lambda y: _trig.atan2(y, 2))(1.0), 0.4, rtol=1e-6)
-    np.testing.assert_allclose(_trig.sincos(3)[0], np.sin(3.0), rtol=1e-6)
+    @fast_jit
+    def calls(two, one, three):
+        return (
+            jax.grad(lambda x: _trig.atan2(1, x))(two),
+            jax.grad(lambda y: _trig.atan2(y, 2))(one),
+            _trig.sincos(three)[0],
+        )
+
+    dx, dy, s3 = calls(2.0, 1.0, 3)  # 3: a (weakly typed) integer argument
+    np.testing.assert_allclose(dx, -0.2, rtol=1e-6)
+    np.testing.assert_allclose(dy, 0.4, rtol=1e-6)
+    np.testing.assert_allclose(s3, np.sin(3.0), rtol=1e-6)
 
 
 def test_sincos_vmap_and_derivatives(dtype):
     x = jnp.asarray(np.linspace(-7, 7, 31), dtype)
     big = x.at[3].set(1e9)  # one element beyond the Cody-Waite bound
 
-    @jax.jit
+    # Identities within one program: compiled without backend optimisation.
+    @fast_jit
     def transforms(x, big):
         return {
             "vmap": jax.vmap(_trig.sincos)(x),
@@ -209,14 +234,21 @@ def test_sincos_vmap_and_derivatives(dtype):
     np.testing.assert_array_equal(np.diag(out["jacrev cos"]), -s)
 
 
+@fast_jit
+def _half_precision_calls(xs):
+    return [
+        (*_trig.sincos(x), jnp.sin(x), jnp.cos(x), _trig.atan2(x, x), jnp.arctan2(x, x)) for x in xs
+    ]
+
+
 def test_other_dtypes_use_jnp():
-    for dt in (jnp.float16, jnp.bfloat16):
-        x = jnp.asarray([0.1, 1.0, 3.0], dt)
-        s, c = _trig.sincos(x)
+    dts = (jnp.float16, jnp.bfloat16)
+    xs = [jnp.asarray([0.1, 1.0, 3.0], dt) for dt in dts]
+    for dt, (s, c, sin, cos, a, arctan2) in zip(dts, _half_precision_calls(xs), strict=True):
         assert s.dtype == c.dtype == dt
-        np.testing.assert_array_equal(np.asarray(s), np.asarray(jnp.sin(x)))
-        np.testing.assert_array_equal(np.asarray(c), np.asarray(jnp.cos(x)))
-        np.testing.assert_array_equal(np.asarray(_trig.atan2(x, x)), np.asarray(jnp.arctan2(x, x)))
+        np.testing.assert_array_equal(np.asarray(s), np.asarray(sin))
+        np.testing.assert_array_equal(np.asarray(c), np.asarray(cos))
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(arctan2))
 
 
 def test_other_platforms_use_native_functions():
@@ -331,22 +363,34 @@ def test_atan2_special_values(dtype):
     assert np.all(both_nan | (close & (np.signbit(got) == np.signbit(ref)))), (Y, X, got, ref)
 
 
+@fast_jit
+def _atan2_transforms(y, x):
+    """atan2 broadcast, its gradients, vmap, jacfwd and jnp.arctan2's jacrev: one program."""
+    ones = jnp.ones_like(y[:, 0])
+    return {
+        "a": _trig.atan2(y, x),
+        "grad": jax.grad(lambda y, x: _trig.atan2(y, x).sum(), argnums=(0, 1))(y, x),
+        "vmap": jax.vmap(_trig.atan2)(y[:, 0], y[:, 0] + 3),
+        "plain": _trig.atan2(y, y + 3)[:, 0],
+        "jac": jax.jacfwd(_trig.atan2, argnums=(0, 1))(y[:, 0], ones),
+        "rjac": jax.jacrev(jnp.arctan2, argnums=(0, 1))(y[:, 0], ones),
+    }
+
+
 def test_atan2_broadcasts_and_differentiates(dtype):
     y = jnp.asarray(np.linspace(-2, 2, 5), dtype)[:, None]
     x = jnp.asarray([-1.5, 0.5, 3.0], dtype)
-    a = _trig.atan2(y, x)
-    assert a.shape == (5, 3)
+    out = _atan2_transforms(y, x)
+    assert out["a"].shape == (5, 3)
     # The derivative is the formula (x dy - y dx) / (x^2 + y^2), as jnp.arctan2's.
-    gy, gx = jax.grad(lambda y, x: _trig.atan2(y, x).sum(), argnums=(0, 1))(y, x)
+    gy, gx = out["grad"]
+    y, x = np.asarray(y), np.asarray(x)  # the reference in NumPy, in `dtype`
     r2 = x * x + y * y
     eps = np.finfo(dtype).eps
     np.testing.assert_allclose(gy, (x / r2).sum(axis=1, keepdims=True), rtol=4 * eps)
     np.testing.assert_allclose(gx, (-y / r2).sum(axis=0), rtol=4 * eps)
-    np.testing.assert_array_equal(
-        jax.vmap(_trig.atan2)(y[:, 0], y[:, 0] + 3), _trig.atan2(y, y + 3)[:, 0]
-    )
-    jac = jax.jacfwd(_trig.atan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
-    rjac = jax.jacrev(jnp.arctan2, argnums=(0, 1))(y[:, 0], jnp.ones(5, dtype))
+    np.testing.assert_array_equal(out["vmap"], out["plain"])
+    jac, rjac = out["jac"], out["rjac"]
     rtol = 1e-6 if dtype == np.float32 else 1e-14
     np.testing.assert_allclose(jac[0], rjac[0], rtol=rtol)
     np.testing.assert_allclose(jac[1], rjac[1], rtol=rtol)
@@ -458,18 +502,41 @@ def _series_exact(dtype):
     return out
 
 
-def test_series_helpers_both_sides_of_switch(dtype):
+# Far from the switch: the long series must not overflow in the branch not selected.
+FAR = (0.0, 1e-30, 50.0, 1e4, 1e10, 1e30)
+
+
+def _value_and_derivatives(f):
+    """u -> (f, f', f'') elementwise: forward over reverse, as `jax.hessian`."""
+
+    def one(u):
+        (v, d1), (_, d2) = jax.jvp(jax.value_and_grad(f), (u,), (jnp.ones_like(u),))
+        return v, d1, d2
+
+    return jax.vmap(one)
+
+
+@functools.cache
+def _series_values(dtype):
+    """[helper] -> (f, f', f'') at the switch points, then u = 0, then `FAR`: one program
+    per helper and dtype (XLA compiles six small programs faster than one big one),
+    shared by the tests below."""
     pts = _series_points(dtype)
     fns = [f for _, f, _, _ in SERIES.values()]
-
-    # One program per helper (XLA compiles six small programs faster than one big one),
-    # with u = 0 appended to the points.
-    got = [
-        jax.jit(
-            lambda u, f=f: (jax.vmap(f)(u), jax.vmap(jax.grad(f))(u), jax.vmap(jax.hessian(f))(u))
-        )(jnp.asarray(np.append(row, 0.0).astype(dtype)))
+    return [
+        tuple(
+            np.asarray(a)
+            for a in jax.jit(_value_and_derivatives(f))(
+                jnp.asarray(np.concatenate([row, [0.0], FAR]).astype(dtype))
+            )
+        )
         for f, row in zip(fns, pts, strict=True)
     ]
+
+
+def test_series_helpers_both_sides_of_switch(dtype):
+    n = _series_points(dtype).shape[1]
+    got = [tuple(a[: n + 1] for a in g) for g in _series_values(dtype)]
     eps = float(np.finfo(dtype).eps)
     exact = _series_exact(dtype)
     for name, g, ex in zip(SERIES, got, exact, strict=True):
@@ -493,15 +560,37 @@ def test_series_helpers_both_sides_of_switch(dtype):
         np.testing.assert_allclose(vals0, [float(c) for c in AT_ZERO[name]], rtol=2 * eps)
 
 
+# Around the switch s2 = 0.2 w^2, for several w; then rotations by about pi (w tiny or
+# zero, s2 = 1), where the series is not selected.
+ATAN_RATIO_SWITCH = [
+    (x2 * w * w, w) for w in (0.6, 1.0, 1.7) for x2 in (0.15, 0.199, 0.2, 0.201, 0.25)
+]
+ATAN_RATIO_NEAR_PI = ([1.0, 1.0, 1.0, 0.5, 1.0], [6.123234e-17, 1e-30, 0.0, 1e-10, 1e-3])
+
+
+@functools.cache
+def _atan_ratio_values(dtype):
+    """Value, gradient and hessian w.r.t. (s2, w) at the points above: one program."""
+    s2 = [p[0] for p in ATAN_RATIO_SWITCH] + ATAN_RATIO_NEAR_PI[0]
+    w = [p[1] for p in ATAN_RATIO_SWITCH] + ATAN_RATIO_NEAR_PI[1]
+    s2, w = jnp.asarray(s2, dtype), jnp.asarray(w, dtype)
+    f = _safe.atan_ratio
+
+    @jax.jit
+    def all_orders(s2, w):
+        return (
+            jax.vmap(f)(s2, w),
+            jax.vmap(jax.grad(f, argnums=(0, 1)))(s2, w),
+            jax.vmap(jax.hessian(f, argnums=(0, 1)))(s2, w),
+        )
+
+    return (np.asarray(s2), np.asarray(w)), jax.tree_util.tree_map(np.asarray, all_orders(s2, w))
+
+
 def test_atan_ratio_derivatives_in_both_arguments(dtype):
-    # Around the switch s2 = 0.2 w^2, for several w; the hessian w.r.t. (s2, w).
     eps = float(np.finfo(dtype).eps)
-    pts = [(x2 * w * w, w) for w in (0.6, 1.0, 1.7) for x2 in (0.15, 0.199, 0.2, 0.201, 0.25)]
-    s2 = jnp.asarray([p[0] for p in pts], dtype)
-    w = jnp.asarray([p[1] for p in pts], dtype)
-    val = jax.jit(jax.vmap(_safe.atan_ratio))(s2, w)
-    grad = jax.jit(jax.vmap(jax.grad(_safe.atan_ratio, argnums=(0, 1))))(s2, w)
-    hess = jax.jit(jax.vmap(jax.hessian(_safe.atan_ratio, argnums=(0, 1))))(s2, w)
+    pts = ATAN_RATIO_SWITCH
+    (s2, w), (val, grad, hess) = _atan_ratio_values(dtype)
 
     def f(a, b):
         return 2 * M.atan2(M.sqrt(a), b) / M.sqrt(a)
@@ -526,20 +615,16 @@ def test_atan_ratio_derivatives_in_both_arguments(dtype):
 def test_series_helpers_stay_finite_far_from_the_switch(dtype):
     # The long series must not overflow in the branch that is not selected: values and
     # gradients stay finite for large squared angles (and at 0, on the series side).
-    u = jnp.asarray([0.0, 1e-30, 50.0, 1e4, 1e10, 1e30], dtype)
-    fns = [f for _, f, _, _ in SERIES.values()]
-    vals, grads = jax.jit(
-        lambda u: ([jax.vmap(f)(u) for f in fns], [jax.vmap(jax.grad(f))(u) for f in fns])
-    )(u)
-    for name, v, g in zip(SERIES, vals, grads, strict=True):
-        assert np.isfinite(np.asarray(v)).all() and np.isfinite(np.asarray(g)).all(), name
+    n = len(FAR)
+    for name, (v, g, _) in zip(SERIES, _series_values(dtype), strict=True):
+        assert np.isfinite(v[-n:]).all() and np.isfinite(g[-n:]).all(), name
 
 
 def test_atan_ratio_finite_gradients_near_w_zero(dtype):
     # A rotation by about pi: w tiny or zero, s2 = 1. The series is not selected, and its
     # derivative in w (-2 s2 / w^3) must not overflow into the gradient.
-    s2 = jnp.asarray([1.0, 1.0, 1.0, 0.5, 1.0], dtype)
-    w = jnp.asarray([6.123234e-17, 1e-30, 0.0, 1e-10, 1e-3], dtype)
-    g = jax.jit(jax.vmap(jax.grad(_safe.atan_ratio, argnums=(0, 1))))(s2, w)
-    assert np.isfinite(np.asarray(g[0])).all() and np.isfinite(np.asarray(g[1])).all()
-    np.testing.assert_allclose(_safe.atan_ratio(s2[2], w[2]), np.pi, rtol=2 * np.finfo(dtype).eps)
+    n = len(ATAN_RATIO_NEAR_PI[0])
+    _, (val, g, _) = _atan_ratio_values(dtype)
+    assert np.isfinite(g[0][-n:]).all() and np.isfinite(g[1][-n:]).all()
+    # At w = 0, s2 = 1: the half-turn, pi.
+    np.testing.assert_allclose(val[-n + 2], np.pi, rtol=2 * np.finfo(dtype).eps)

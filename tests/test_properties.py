@@ -1,8 +1,10 @@
 """Property tests (hypothesis): round trips between every pair of representations, the
 homomorphism quaternion -> matrix, and the double cover.
 
-Every property calls one function jitted once at import, on fixed shapes, so the examples
-never recompile.
+Every property calls one function jitted once at import (without backend optimisation:
+each runs on one small input at a time), on fixed shapes, so the examples
+never recompile. The number of examples is the hypothesis profile's (tests/conftest.py:
+"ci" by default, HYPOTHESIS_PROFILE=dev for more).
 """
 
 import jax
@@ -14,14 +16,9 @@ from hypothesis.extra import numpy as hnp
 
 import jaxrot
 
-from .helpers import euler_ranges_ok, is_proper, lock_distance, wrap
+from .helpers import euler_ranges_ok, fast_jit, is_proper, lock_distance, wrap
 
-SETTINGS = settings(
-    max_examples=50,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
-)
+SETTINGS = settings(suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 PROP_SEQS = ("xyz", "ZYX", "yxy")
 TOL = 1e-9  # float64; looser than the reference tests because of extreme inputs
 
@@ -42,7 +39,7 @@ def _sign_close(a, b, tol=TOL):
 # --------------------------------------------------------------------------------------
 
 
-@jax.jit
+@fast_jit
 def _from_quat(q):
     """Every representation computed from q, and every conversion back."""
     M = jaxrot.quat_to_matrix(q)
@@ -131,7 +128,7 @@ def test_round_trips_between_all_representations(q):
         assert abs(o[f"A_e_{seq}"][1] - an) <= TOL, seq
 
 
-@jax.jit
+@fast_jit
 def _from_euler(e_tait_bryan, e_proper):
     out = {}
     for seq in PROP_SEQS:
@@ -161,16 +158,19 @@ def test_euler_round_trip_from_angles(a, b, c):
 @given(vectors)
 def test_rotvec_round_trip(v):
     """|v| < pi: log(exp(v)) = v; otherwise the same rotation with |log| <= pi."""
-    R = jaxrot.rotvec_to_matrix(v)
-    back = np.asarray(_log(R))
+    R, back, R_back = (np.asarray(a) for a in _exp_log_exp(v))
     n = np.linalg.norm(v)
     if n < np.pi - 1e-6:
         assert np.abs(back - v).max() <= TOL
     assert np.linalg.norm(back) <= np.pi + 1e-12
-    assert np.abs(np.asarray(jaxrot.rotvec_to_matrix(back)) - np.asarray(R)).max() <= TOL
+    assert np.abs(R_back - R).max() <= TOL
 
 
-_log = jax.jit(jaxrot.matrix_to_rotvec)
+@fast_jit
+def _exp_log_exp(v):
+    R = jaxrot.rotvec_to_matrix(v)
+    back = jaxrot.matrix_to_rotvec(R)
+    return R, back, jaxrot.rotvec_to_matrix(back)
 
 
 @SETTINGS
@@ -183,7 +183,7 @@ def test_axis_angle_round_trip(axis, angle):
     assert np.abs(R3 - R).max() <= TOL
 
 
-@jax.jit
+@fast_jit
 def _axis_angle(axis, angle):
     R = jaxrot.axis_angle_to_matrix(axis, angle)
     ax, an = jaxrot.matrix_to_axis_angle(R)
@@ -200,7 +200,7 @@ def _axis_angle(axis, angle):
 # --------------------------------------------------------------------------------------
 
 
-@jax.jit
+@fast_jit
 def _algebra(q, r, v):
     return {
         "R_rq": jaxrot.quat_to_matrix(jaxrot.quat_multiply(r, q)),
@@ -259,7 +259,7 @@ def test_scale_invariance(q, s, negate):
     assert np.abs(np.asarray(R1) - np.asarray(R2)).max() <= TOL
 
 
-@jax.jit
+@fast_jit
 def _scaled(q, s):
     return jaxrot.quat_to_matrix(q), jaxrot.quat_to_matrix(s * q)
 

@@ -13,6 +13,7 @@ components zeroed, and NaN where nothing is left (as for the zero quaternion).
 All cases of one dtype run as one batch through one compiled program.
 """
 
+import functools
 from fractions import Fraction
 
 import jax
@@ -20,11 +21,12 @@ import jax.numpy as jnp
 import mpmath
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import jaxrot
 from jaxrot._numerics._safe import half_angle_terms, half_angle_terms_wide
 
-from .helpers import fast_jit
+from .helpers import fast_jit, sp_quat_to_matrix
 
 DTYPES = (np.float16, jnp.bfloat16, np.float32, np.float64)
 DTYPE_IDS = ("float16", "bfloat16", "float32", "float64")
@@ -53,6 +55,7 @@ BASE_Q = (
 BASE_V = np.array([[3, -4, 12], [1, 1, 1], [0, 0, -8], [96, -1, 3], [0, 5, 2]], np.float64) / 8
 
 
+@functools.cache
 def _flushes(dtype) -> bool:
     """Whether jaxrot's arithmetic reads subnormal numbers of `dtype` as 0 here: half
     precision is computed in float32, which holds every float16 subnormal as a normal
@@ -156,8 +159,38 @@ def _quat_functions(q, r, v, t, angle, q_pos):
     }
 
 
-@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
-def test_quaternion_functions_are_scale_invariant(dtype):
+# Rows without a direction: zero, infinite and NaN components (and their partners).
+INF, NAN = np.inf, np.nan
+NO_DIRECTION_Q = np.array(
+    [[0, 0, 0, 0], [INF, 0, 0, 0], [1, -INF, 0, 0], [INF, INF, INF, INF], [NAN, 1, 0, 0]]
+)
+
+
+_quat_functions_jit = fast_jit(_quat_functions)
+
+
+def _padded_call(f, n, *arrays):
+    """f of `arrays` (batch axis first) repeated cyclically to `n` rows, cut back: the
+    rows are computed alone, so this is f of `arrays`, from a program already compiled
+    for `n` rows (and the repeated rows take no path that the rows did not). More than
+    `n` rows go in chunks of `n`."""
+    m = len(arrays[0])
+    if m > n:
+        parts = [_padded_call(f, n, *(a[i : i + n] for a in arrays)) for i in range(0, m, n)]
+        return jax.tree_util.tree_map(lambda *ys: np.concatenate(ys), *parts)
+    out = f(*(np.resize(a, (n, *a.shape[1:])) for a in arrays))
+    return jax.tree_util.tree_map(lambda y: np.asarray(y)[:m], out)
+
+
+@functools.cache
+def _n_rows(dtype, which):
+    return len(_scaled_rows(dtype, BASE_Q if which == "q" else BASE_V)[0])
+
+
+@functools.cache
+def _quat_batch(dtype):
+    """The scale-invariance test's inputs and `_quat_functions` of them for one dtype,
+    and of `NO_DIRECTION_Q`: every call on one compiled program per dtype."""
     x, b, k, sign = _scaled_rows(dtype, BASE_Q)
     n = len(x)
     rng = np.random.default_rng(7)
@@ -168,22 +201,46 @@ def test_quaternion_functions_are_scale_invariant(dtype):
     angle = rng.choice([0.5, -2.0, 3.0], n)
     ref_signed = _reference_input(x, b, sign, dtype)
     ref_in = _reference_input(x, b, np.ones_like(sign), dtype)
-    f = fast_jit(_quat_functions)
+    f = _quat_functions_jit
     args = [jnp.asarray(a, dtype) for a in (r, v, t, angle)]
     got = f(jnp.asarray(x, dtype), *args, jnp.asarray(sign[:, None] * x, dtype))
     assert all(val.dtype == dtype and val.shape[0] == n for val in got.values())
     want = f(jnp.asarray(ref_signed, dtype), *args, jnp.asarray(ref_in, dtype))
     blind = f(jnp.asarray(ref_in, dtype), *args, jnp.asarray(ref_in, dtype))
-    got = {key: np.asarray(val, np.float64) for key, val in got.items()}
-    want = {
-        key: np.asarray(blind[key] if key in SIGN_BLIND else val, np.float64)
-        for key, val in want.items()
-    }
+    # The unit-scale values in the compute dtype (float32 for half precision: on the
+    # program compiled for the float32 rows).
+    c = _compute(dtype)
+    unit_args = [np.asarray(a, c) for a in (ref_signed, r, v, t, angle, ref_in)]
+    unit = _padded_call(f, _n_rows(c, "q"), *unit_args)
+    # Zero, infinite and NaN components, with partners (1, 0, 0, 0), (1, 1, 1), 0.5, 0.5.
+    m = len(NO_DIRECTION_Q)
+    nodir = _padded_call(
+        f,
+        n,
+        *(
+            np.asarray(a, dtype)
+            for a in (
+                NO_DIRECTION_Q,
+                np.tile([1.0, 0, 0, 0], (m, 1)),
+                np.ones((m, 3)),
+                np.full(m, 0.5),
+                np.full(m, 0.5),
+                NO_DIRECTION_Q,
+            )
+        ),
+    )
+    as64 = functools.partial(jax.tree_util.tree_map, lambda y: np.asarray(y, np.float64))
+    return (x, k, ref_in), as64(got), as64(want), as64(blind), as64(unit), as64(nodir)
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+def test_quaternion_functions_are_scale_invariant(dtype):
+    (x, k, ref_in), got, want, blind, unit, _ = _quat_batch(dtype)
+    n = len(x)
+    want = {key: blind[key] if key in SIGN_BLIND else val for key, val in want.items()}
     # The exactly scaled ones, q^-1 / s and |s| |q|: from the unit-scale values in the
     # compute dtype, scaled, and rounded once to `dtype` as the backend rounds them.
-    c = _compute(dtype)
-    unit = f(jnp.asarray(ref_signed, c), *[a.astype(c) for a in args], jnp.asarray(ref_in, c))
-    inv, norm = (np.asarray(unit[key], np.float64) for key in ("quat_inverse", "quat_norm"))
+    inv, norm = unit["quat_inverse"], unit["quat_norm"]
     want["quat_inverse"] = _round_like_backend(np.ldexp(inv, -k[:, None]), dtype)
     want["quat_norm"] = _round_like_backend(np.ldexp(norm, k), dtype)
     nothing_left = np.all(ref_in == 0, axis=-1)
@@ -204,6 +261,9 @@ def test_quaternion_functions_are_scale_invariant(dtype):
         assert not np.any(nothing_left), "only a flushing backend loses components"
 
 
+_quat_rotate_jit = fast_jit(jaxrot.quat_rotate)
+
+
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 def test_quat_rotate_of_large_vectors(dtype):
     """quat_rotate(s q, v) == quat_rotate(q, v) for |v| up to 2^27 and every s (the terms
@@ -212,7 +272,7 @@ def test_quat_rotate_of_large_vectors(dtype):
     big = min(2.0**23, float(jnp.finfo(dtype).max) / 16)  # |v| <= 12.1 big < 2^27
     v = BASE_V[np.arange(len(x)) % len(BASE_V)] * big
     ref_in = _reference_input(x, b, np.ones_like(sign), dtype)
-    f = fast_jit(jaxrot.quat_rotate)
+    f = _quat_rotate_jit
     got = np.asarray(f(jnp.asarray(x, dtype), jnp.asarray(v, dtype)), np.float64)
     want = np.asarray(f(jnp.asarray(ref_in, dtype), jnp.asarray(v, dtype)), np.float64)
     np.testing.assert_array_equal(got, want)
@@ -221,8 +281,8 @@ def test_quat_rotate_of_large_vectors(dtype):
     qu = BASE_Q / np.linalg.norm(BASE_Q, axis=-1, keepdims=True)
     vu = BASE_V[np.arange(len(qu)) % len(BASE_V)]
     vu = vu / np.abs(vu).max(-1, keepdims=True) * float(jnp.finfo(dtype).max) / 4
-    got = np.asarray(f(jnp.asarray(qu, dtype), jnp.asarray(vu, dtype)), np.float64)
-    ref = np.einsum("nij,nj->ni", np.asarray(jaxrot.quat_to_matrix(qu)), vu.astype(dtype))
+    got = np.asarray(_padded_call(f, len(x), qu.astype(dtype), vu.astype(dtype)), np.float64)
+    ref = np.einsum("nij,nj->ni", sp_quat_to_matrix(qu), vu.astype(dtype))
     e = _eps(dtype)
     assert np.all(np.abs(got - ref) <= 16 * e * np.abs(vu).max(-1, keepdims=True))
 
@@ -230,6 +290,9 @@ def test_quat_rotate_of_large_vectors(dtype):
 def _near_identity_functions(q):
     axis, angle = jaxrot.quat_to_axis_angle(q)
     return axis, angle, jaxrot.quat_to_rotvec(q)
+
+
+_near_identity_jit = fast_jit(_near_identity_functions)
 
 
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
@@ -244,7 +307,7 @@ def test_axis_and_log_near_the_identity(dtype):
     v = np.ldexp(b, k[:, None])
     q = np.concatenate([np.ones((len(v), 1)), v], -1)
     axis, angle, rotvec = (
-        np.asarray(a, np.float64) for a in fast_jit(_near_identity_functions)(jnp.asarray(q, dtype))
+        np.asarray(a, np.float64) for a in _near_identity_jit(jnp.asarray(q, dtype))
     )
     e, tiny = _eps(dtype), float(jnp.finfo(dtype).tiny)
     seen = np.where(np.abs(v) < tiny, 0.0, v) if _flushes(dtype) else v
@@ -266,17 +329,9 @@ def test_axis_and_log_near_the_identity(dtype):
 def test_no_direction_gives_nan(dtype):
     """Zero, infinite and NaN components: NaN, never a plausible rotation."""
     inf, nan = np.inf, np.nan
-    q = np.array(
-        [[0, 0, 0, 0], [inf, 0, 0, 0], [1, -inf, 0, 0], [inf, inf, inf, inf], [nan, 1, 0, 0]]
-    )
-    out = fast_jit(_quat_functions)(
-        jnp.asarray(q, dtype),
-        jnp.asarray([[1.0, 0, 0, 0]] * 5, dtype),
-        jnp.ones((5, 3), dtype),
-        jnp.full(5, 0.5, dtype),
-        jnp.full(5, 0.5, dtype),
-        jnp.asarray(q, dtype),
-    )
+    # `_quat_functions` of NO_DIRECTION_Q (partners (1, 0, 0, 0), (1, 1, 1), 0.5, 0.5):
+    # the last rows of the scale-invariance batch.
+    out = _quat_batch(dtype)[-1]
     for key, val in out.items():
         val = np.asarray(val, np.float64).reshape(5, -1)
         if key == "quat_norm":
@@ -286,11 +341,10 @@ def test_no_direction_gives_nan(dtype):
         else:
             assert np.all(np.isnan(val)), f"{key}: {val}"
     # Rotation vectors: zero is the identity, inf and NaN are NaN.
-    v = jnp.asarray([[0, 0, 0], [inf, 0, 0], [1, nan, 0]], dtype)
-    R = np.asarray(jaxrot.rotvec_to_matrix(v), np.float64)
+    R, q = (np.asarray(a, np.float64) for a in _rotvec_outputs(dtype)[-1])
     np.testing.assert_array_equal(R[0], np.eye(3))
     assert np.all(np.isnan(R[1:]))
-    assert np.all(np.isnan(np.asarray(jaxrot.rotvec_to_quat(v), np.float64)[1:]))
+    assert np.all(np.isnan(q[1:]))
 
 
 # --------------------------------------------------------------------------------------
@@ -306,12 +360,32 @@ def _eps(dtype):
     return float(jnp.finfo(dtype).eps)
 
 
+def _rotvec_to_matrix_f64(v):
+    """The rotation by |v| about v, in float64 (SciPy)."""
+    return Rotation.from_rotvec(np.asarray(v, np.float64)).as_matrix()
+
+
+NO_DIRECTION_V = np.array([[0, 0, 0], [np.inf, 0, 0], [1, np.nan, 0]])
+
+
+_rotvec_functions_jit = fast_jit(_rotvec_functions)
+
+
+@functools.cache
+def _rotvec_outputs(dtype):
+    """((x, b, k), R, q), (R, q) of NO_DIRECTION_V: the scaled rows of BASE_V and
+    `_rotvec_functions` of them, and of the rows without a direction (one program)."""
+    x, b, k, _ = _scaled_rows(dtype, BASE_V)
+    R, q = _rotvec_functions_jit(jnp.asarray(x, dtype))
+    nodir = _padded_call(_rotvec_functions_jit, len(x), np.asarray(NO_DIRECTION_V, dtype))
+    return (x, b, k), R, q, nodir
+
+
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 def test_rotvecs_of_every_size_are_rotations(dtype):
     """Every finite v, from the smallest subnormal to the largest finite: a rotation about
     v, by |v| wherever that angle is known to better than 0.01 rad; tiny ones I + S_v."""
-    x, b, k, _ = _scaled_rows(dtype, BASE_V)
-    R, q = fast_jit(_rotvec_functions)(jnp.asarray(x, dtype))
+    (x, b, k), R, q, _ = _rotvec_outputs(dtype)
     assert R.dtype == q.dtype == dtype
     R, q = np.asarray(R, np.float64), np.asarray(q, np.float64)
     e, ec = _eps(dtype), _eps(_compute(dtype))
@@ -327,7 +401,7 @@ def test_rotvecs_of_every_size_are_rotations(dtype):
     # The angle computed in the compute dtype is off by up to about eps |v|.
     theta = np.ldexp(np.linalg.norm(b, axis=-1), k)
     ok = theta * ec < 0.01
-    ref = np.asarray(jaxrot.rotvec_to_matrix(x[ok]), np.float64)
+    ref = _rotvec_to_matrix_f64(x[ok])
     tol = 8 * (e + ec * theta[ok])[:, None, None]
     assert np.all(np.abs(R[ok] - ref) <= tol)
     # Tiny ones: I + S_v + O(|v|^2), to the rounding of v, except that a backend that
@@ -371,7 +445,9 @@ def test_huge_rotvecs_rotate_by_their_norm(dtype):
     huge = theta * float(fc.eps) > 1.0
     rows = np.nonzero(huge)[0]
     rows = np.concatenate([rows[::7], rows[-4:]])  # a seventh and the top: mpmath is slow
-    q = np.asarray(jaxrot.rotvec_to_quat(jnp.asarray(x[rows], dtype)), np.float64)
+    q = np.asarray(
+        _padded_call(_rotvec_functions_jit, len(x), x[rows].astype(dtype))[1], np.float64
+    )
     mpmath.mp.prec = int(fc.maxexp) + 100
     e = _eps(dtype)
     assert len(rows) > 10 and np.any(theta[rows] > float(fc.max) / 2)
@@ -385,12 +461,15 @@ def test_huge_rotvecs_rotate_by_their_norm(dtype):
             for _ in range(8):
                 c = np.nextafter(c, np.asarray(direction, compute))
                 cands.append(c)
+        # Nearest candidates first; one within the bound is enough.
         best = np.inf
-        for cand in cands:
-            h = mpmath.mpf(float(cand))
-            ref = np.concatenate([[float(mpmath.cos(h))], float(mpmath.sin(h)) * axis])
+        for cand in sorted(cands, key=lambda c: abs(float(c) - float(cands[0]))):
+            cos_h, sin_h = mpmath.mp.cos_sin(mpmath.mpf(float(cand)))
+            ref = np.concatenate([[float(cos_h)], float(sin_h) * axis])
             ref = ref if ref[0] >= 0 else -ref  # canonical
             best = min(best, np.abs(qi - ref).max())
+            if best <= 8 * e:
+                break
         assert best <= 8 * e, (row, qi, best)
 
 
@@ -429,6 +508,9 @@ def _half_turn_functions(R, q):
     }
 
 
+_half_turn_jit = fast_jit(_half_turn_functions)
+
+
 def _half_turn_inputs(dtype, n=6000, seed=11):
     """Rotation matrices at and near half-turns, rounded to `dtype` (and computed in it),
     random ones; quaternions with w a few eps from 0, and random ones."""
@@ -443,11 +525,17 @@ def _half_turn_inputs(dtype, n=6000, seed=11):
     v = sign * (np.pi - off) * a
     R = np.concatenate(
         [
-            np.asarray(jaxrot.rotvec_to_matrix(v[: n // 2])),  # float64, then rounded
-            np.asarray(jaxrot.rotvec_to_matrix(jnp.asarray(v[n // 2 :], dtype)), np.float64),
+            _rotvec_to_matrix_f64(v[: n // 2]),  # float64, then rounded
+            # In `dtype`, on the program of the scaled rows of that dtype.
+            np.asarray(
+                _padded_call(_rotvec_functions_jit, _n_rows(dtype, "v"), v[n // 2 :].astype(dtype))[
+                    0
+                ],
+                np.float64,
+            ),
         ]
     )
-    R[-n // 10 :] = np.asarray(jaxrot.quat_to_matrix(rng.normal(size=(n // 10, 4))))
+    R[-n // 10 :] = sp_quat_to_matrix(rng.normal(size=(n // 10, 4)))
     w = rng.uniform(0, 12, size=(n, 1)) * e
     q = np.concatenate([w, sign * a], -1)
     q[-n // 10 :] = rng.normal(size=(n // 10, 4))
@@ -457,7 +545,7 @@ def _half_turn_inputs(dtype, n=6000, seed=11):
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 def test_half_turn_convention_and_rotvec_ball_on_the_returned_floats(dtype):
     R, q = _half_turn_inputs(dtype)
-    out = fast_jit(_half_turn_functions)(jnp.asarray(R, dtype), jnp.asarray(q, dtype))
+    out = _half_turn_jit(jnp.asarray(R, dtype), jnp.asarray(q, dtype))
     pi = float(np.asarray(np.pi, dtype))
     for name in ("matrix", "quat"):
         axis, angle, v = (np.asarray(a, np.float64) for a in out[name])
@@ -485,38 +573,62 @@ def test_half_turn_convention_and_rotvec_ball_on_the_returned_floats(dtype):
     assert np.all(ang_d[at_pi] == float(np.asarray(np.rad2deg(np.float32(pi)), dtype)))
 
 
+# The reports' inputs; passed as arguments, so that XLA cannot fold the calls at compile
+# time (its constant folder is not the backend).
+ISSUE_INPUTS = {
+    "v_1e20": np.array([1e20, 0, 0], np.float32),
+    "v_1": np.array([1.0, 0, 0]),
+    "v_1e160": np.array([1e160, 0.0, 0.0]),
+    "v_1e-20": np.array([1e-20, 0.0, 0.0], np.float32),
+    "q_1e-20": np.array([0.8e-20, 0.6e-20, 0, 0], np.float32),
+    "q_1e-170": np.array([0.8e-170, 0.6e-170, 0, 0]),
+    "q": np.array([0.8, 0.6, 0, 0]),
+    "q_big": np.array([8e19, 6e19, 0, 0], np.float32),
+    "q_small": np.array([8e-21, 6e-21, 0, 0], np.float32),
+    "v_half_turn": -np.pi * np.array([0.6, 0.8, 0.0]),
+}
+
+
+@jax.jit
+def _issue_examples(x):
+    """The reports' calls, in one program."""
+    return {
+        "R_1e20": jaxrot.axis_angle_to_matrix(x["v_1e20"], 1.0),
+        "R_1": jaxrot.axis_angle_to_matrix(x["v_1"], 1.0),
+        "q_1e160": jaxrot.axis_angle_to_quat(x["v_1e160"], 1.0),
+        "q_1e-20": jaxrot.axis_angle_to_quat(x["v_1e-20"], 1.0),
+        "R_q_1e-20": jaxrot.quat_to_matrix(x["q_1e-20"]),
+        "R_q_1e-170": jaxrot.quat_to_matrix(x["q_1e-170"]),
+        "R_q": jaxrot.quat_to_matrix(x["q"]),
+        "inv_big": jaxrot.quat_inverse(x["q_big"]),
+        "inv_small": jaxrot.quat_inverse(x["q_small"]),
+        "axis_angle": jaxrot.matrix_to_axis_angle(jaxrot.rotvec_to_matrix(x["v_half_turn"])),
+    }
+
+
 def test_issue_examples():
-    """The reports, verbatim."""
-    R = jaxrot.axis_angle_to_matrix(jnp.array([1e20, 0, 0], jnp.float32), 1.0)
-    np.testing.assert_allclose(R, jaxrot.axis_angle_to_matrix(np.array([1.0, 0, 0]), 1.0), 1e-6)
-    q = jaxrot.axis_angle_to_quat(jnp.array([1e160, 0.0, 0.0]), 1.0)
-    np.testing.assert_allclose(q, [np.cos(0.5), np.sin(0.5), 0, 0], atol=1e-15)
-    q = jaxrot.axis_angle_to_quat(jnp.array([1e-20, 0.0, 0.0], jnp.float32), 1.0)
-    np.testing.assert_allclose(q, [np.cos(0.5), np.sin(0.5), 0, 0], atol=1e-7)
-    R = jaxrot.quat_to_matrix(jnp.array([0.8e-20, 0.6e-20, 0, 0], jnp.float32))
-    np.testing.assert_allclose(R, jaxrot.quat_to_matrix(np.array([0.8, 0.6, 0, 0])), atol=1e-6)
-    R = jaxrot.quat_to_matrix(jnp.array([0.8e-170, 0.6e-170, 0, 0]))
-    np.testing.assert_allclose(R, jaxrot.quat_to_matrix(np.array([0.8, 0.6, 0, 0])), atol=1e-15)
-    inv = jaxrot.quat_inverse(jnp.array([8e19, 6e19, 0, 0], jnp.float32))
-    np.testing.assert_allclose(inv, [8e-21, -6e-21, 0, 0], rtol=1e-6)
-    inv = jaxrot.quat_inverse(jnp.array([8e-21, 6e-21, 0, 0], jnp.float32))
-    np.testing.assert_allclose(inv, [8e19, -6e19, 0, 0], rtol=1e-6)
-    axis, angle = jaxrot.matrix_to_axis_angle(
-        jaxrot.rotvec_to_matrix(-np.pi * np.array([0.6, 0.8, 0.0]))
-    )
+    """The reports, verbatim (in one jitted program)."""
+    o = _issue_examples(ISSUE_INPUTS)
+    np.testing.assert_allclose(o["R_1e20"], o["R_1"], 1e-6)
+    np.testing.assert_allclose(o["q_1e160"], [np.cos(0.5), np.sin(0.5), 0, 0], atol=1e-15)
+    np.testing.assert_allclose(o["q_1e-20"], [np.cos(0.5), np.sin(0.5), 0, 0], atol=1e-7)
+    np.testing.assert_allclose(o["R_q_1e-20"], o["R_q"], atol=1e-6)
+    np.testing.assert_allclose(o["R_q_1e-170"], o["R_q"], atol=1e-15)
+    np.testing.assert_allclose(o["inv_big"], [8e-21, -6e-21, 0, 0], rtol=1e-6)
+    np.testing.assert_allclose(o["inv_small"], [8e19, -6e19, 0, 0], rtol=1e-6)
+    axis, angle = o["axis_angle"]
     assert float(angle) == np.pi
     np.testing.assert_allclose(axis, [0.6, 0.8, 0.0], atol=1e-15)
+
+
+@fast_jit
+def _empty_batch_functions(q, v, R, t):
+    return [_quat_functions(q, q, v, t, t, q), _rotvec_functions(v), _half_turn_functions(R, q)]
 
 
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 def test_empty_batches(dtype):
     q, v, R = (jnp.zeros(s, dtype) for s in ((0, 4), (0, 3), (0, 3, 3)))
     t = jnp.zeros((0,), dtype)
-    out = jax.tree_util.tree_leaves(
-        [
-            _quat_functions(q, q, v, t, t, q),
-            _rotvec_functions(v),
-            _half_turn_functions(R, q),
-        ]
-    )
+    out = jax.tree_util.tree_leaves(_empty_batch_functions(q, v, R, t))
     assert all(a.shape[0] == 0 and a.dtype == dtype for a in out)

@@ -1,0 +1,350 @@
+"""One registry of the public API: per public function, valid example arguments with
+their shapes, which arguments batch (and broadcast), which are differentiable, the
+trailing shapes and kind of the outputs.
+
+Used by `test_batching` (batch shapes, broadcasting, jit, vmap, dtypes), `test_bad_input`
+(wrong shapes and kinds of input) and `test_float32_lane` (the users' default, x64 off);
+`test_registry` checks that it covers every callable in `jaxrot.__all__`.
+
+This module imports only NumPy and jaxrot, and leaves `jax_enable_x64` alone (the float32
+lane imports it in a process with x64 off).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import jaxrot
+
+# --------------------------------------------------------------------------------------
+# Kinds of argument: trailing (core) shape and a sampler of valid float64 values
+# --------------------------------------------------------------------------------------
+
+
+def _unit(x):
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+def _quat_to_matrix(q):
+    """Rotation matrices of unit quaternions (scalar-first), in NumPy."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def _so2(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def _points_and_rotated(rng, shape):
+    src = rng.normal(size=shape + (5, 3))
+    R = _quat_to_matrix(_unit(rng.normal(size=shape + (4,))))
+    return src, np.einsum("...ij,...nj->...ni", R, src) + 0.01 * rng.normal(size=src.shape)
+
+
+@dataclass(frozen=True)
+class Kind:
+    """A kind of array argument: its trailing shape and a sampler of valid values."""
+
+    core: tuple[int, ...]
+    sample: Any  # (rng, batch shape) -> float64 (or complex128) NumPy array
+    complex: bool = False
+
+
+KINDS = {
+    "quat": Kind((4,), lambda rng, s: _unit(rng.normal(size=s + (4,)))),
+    "vector": Kind((3,), lambda rng, s: rng.normal(size=s + (3,))),
+    "angles": Kind((3,), lambda rng, s: rng.uniform(-3, 3, size=s + (3,))),
+    "angle": Kind((), lambda rng, s: rng.uniform(-3, 3, size=s)),
+    "fraction": Kind((), lambda rng, s: rng.uniform(0, 1, size=s)),
+    "rotation": Kind((3, 3), lambda rng, s: _quat_to_matrix(_unit(rng.normal(size=s + (4,))))),
+    "matrix": Kind((3, 3), lambda rng, s: rng.normal(size=s + (3, 3))),
+    "so2": Kind((2, 2), lambda rng, s: _so2(rng.uniform(-3, 3, size=s))),
+    "complex": Kind((), lambda rng, s: np.exp(1j * rng.uniform(-3, 3, size=s)), complex=True),
+    "quats": Kind((5, 4), lambda rng, s: _unit(rng.normal(size=s + (5, 4)))),
+    "weights": Kind((5,), lambda rng, s: rng.uniform(0.1, 1.0, size=s + (5,))),
+    "points": Kind((5, 3), lambda rng, s: _points_and_rotated(rng, s)[0]),
+    # `dst` of a fit: the `points` of the same seed, rotated (plus noise).
+    "rotated_points": Kind((5, 3), lambda rng, s: _points_and_rotated(rng, s)[1]),
+    "jacobian": Kind((9, 3), lambda rng, s: rng.normal(size=s + (9, 3))),
+}
+
+
+@dataclass(frozen=True)
+class Arg:
+    """A positional argument of a public function.
+
+    - `name`: the parameter's name (as in the signature).
+    - `kind`: a key of `KINDS` (arrays), or "key", "scipy", "jaxlie" (objects).
+    - `batch`: takes leading batch axes and broadcasts them against the other batched
+      arguments.
+    - `diff`: differentiable (the gradient tests' inputs).
+    - `expects`: the trailing shape its ValueError names, e.g. "(..., 3)"; None where
+      no trailing-shape error is raised (any shape is a batch of scalars), or where the
+      function's own test checks it (dyadic: the shapes of x and u must agree).
+    - `optional`: may be None (weights, dyadic's `u`).
+    """
+
+    name: str
+    kind: str
+    batch: bool = True
+    diff: bool = True
+    expects: str | None = None
+    optional: bool = False
+
+    @property
+    def array(self) -> bool:
+        return self.kind in KINDS
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A public function: its arguments, options and outputs.
+
+    - `options`: keyword options of the example call (e.g. `seq`).
+    - `outputs`: the trailing shape of each output array (one per output); None where the
+      result is an object (`FitResult`, a SciPy Rotation, ...).
+    - `out`: the kind of the outputs: "float" (the input's float dtype), "bool", "int",
+      "complex" (the complex type of the input's precision) or "object".
+    - `jit`: whether it traces under `jax.jit` (the interop and table-building functions
+      do not).
+    - `batch`: whether `test_batching` runs it on every batch shape (the others say why
+      in `note`).
+    """
+
+    name: str
+    args: tuple[Arg, ...]
+    outputs: tuple[tuple[int, ...], ...] | None
+    options: dict = field(default_factory=dict)
+    out: str = "float"
+    jit: bool = True
+    batch: bool = True
+    note: str = ""
+
+    @property
+    def fn(self):
+        return getattr(jaxrot, self.name)
+
+    def __call__(self, *args, **options):
+        """The function on `args` with this entry's options (overridden by `options`)."""
+        return self.fn(*args, **{**self.options, **options})
+
+
+def _a(name, kind, expects=None, **kw):
+    return Arg(name, kind, expects=expects, **kw)
+
+
+Q = lambda name="q": _a(name, "quat", "(..., 4)")  # noqa: E731
+V = lambda name="v": _a(name, "vector", "(..., 3)")  # noqa: E731
+E = lambda: _a("angles", "angles", "(..., 3)")  # noqa: E731
+R33 = lambda name="R": _a(name, "rotation", "(..., 3, 3)")  # noqa: E731
+ANGLE = lambda name="angle": _a(name, "angle")  # noqa: E731
+SQUARE = lambda name="M", kind="rotation": _a(name, kind, "(..., n, n)")  # noqa: E731
+SO2 = lambda: _a("R", "so2", "(..., 2, 2)")  # noqa: E731
+SRC_DST = (_a("src", "points"), _a("dst", "rotated_points"))
+WEIGHTS = _a("weights", "weights", optional=True)
+F33, F3, F4, F = (3, 3), (3,), (4,), ()
+# Kept out of test_batching (each function there adds to the compile time of its five
+# programs); their batch shapes, jit and vmap are tested here:
+JACOBIAN_BATCHES = "batches: test_jacobian::test_batch_shapes_jit_vmap_and_dtypes"
+FIT_BATCHES = "batches: test_fitting_classes::test_batch_shapes"
+
+ENTRIES = [
+    # linalg
+    Entry("skew", (V("x"),), (F33,)),
+    Entry("vee", (R33("S"),), (F3,)),
+    Entry("dyadic", (_a("x", "vector"), _a("u", "vector", optional=True)), (F33,)),
+    Entry("is_orthogonal", (SQUARE(),), (F,), out="bool"),
+    Entry("is_rotation", (SQUARE(),), (F,), out="bool"),
+    Entry("project_to_rotation", (SQUARE(kind="matrix"),), (F33,)),
+    # SO(2) and the elementary rotations
+    Entry("so2_matrix", (ANGLE("alpha"),), ((2, 2),)),
+    Entry("so2_reflection", (ANGLE("alpha"),), ((2, 2),)),
+    Entry("so2_angle", (SO2(),), (F,)),
+    Entry("so2_to_complex", (SO2(),), (F,), out="complex"),
+    Entry("so2_from_complex", (_a("z", "complex", diff=False),), ((2, 2),)),
+    Entry("rx", (ANGLE(),), (F33,)),
+    Entry("ry", (ANGLE(),), (F33,)),
+    Entry("rz", (ANGLE(),), (F33,)),
+    # Euler angles
+    Entry("euler_to_matrix", (E(),), (F33,), {"seq": "zyx"}),
+    Entry("matrix_to_euler", (R33(),), (F3,), {"seq": "zyx"}),
+    Entry("euler_to_quat", (E(),), (F4,), {"seq": "yxz"}),
+    Entry("quat_to_euler", (Q(),), (F3,), {"seq": "ZYZ"}),
+    Entry("euler_variants", (E(),), ((4, 3, 3),)),
+    Entry("small_angle_matrix", (E(),), (F33,)),
+    Entry("euler_is_gimbal_locked", (E(),), (F,), out="bool"),
+    # axis-angle and rotation vectors
+    Entry("axis_angle_to_matrix", (V("axis"), ANGLE()), (F33,)),
+    Entry("axis_angle_to_quat", (V("axis"), ANGLE()), (F4,)),
+    Entry("matrix_to_axis_angle", (R33(),), (F3, F)),
+    Entry("quat_to_axis_angle", (Q(),), (F3, F)),
+    Entry("rotvec_to_matrix", (V(),), (F33,)),
+    Entry("matrix_to_rotvec", (R33(),), (F3,)),
+    Entry("rotvec_to_quat", (V(),), (F4,)),
+    Entry("quat_to_rotvec", (Q(),), (F3,)),
+    # quaternions
+    Entry("quat_multiply", (Q(), Q("r")), (F4,)),
+    Entry("quat_conjugate", (Q(),), (F4,)),
+    Entry("quat_inverse", (Q(),), (F4,)),
+    Entry("quat_norm", (Q(),), (F,)),
+    Entry("quat_normalize", (Q(),), (F4,)),
+    Entry("quat_left_matrix", (Q(),), ((4, 4),)),
+    Entry("quat_right_matrix", (Q("r"),), ((4, 4),)),
+    Entry("quat_rotate", (Q(), V()), (F3,)),
+    Entry("quat_to_matrix", (Q(),), (F33,)),
+    Entry("matrix_to_quat", (R33(),), (F4,)),
+    Entry("quat_canonicalize", (Q(),), (F4,)),
+    Entry("quat_to_xyzw", (Q(),), (F4,)),
+    Entry("quat_from_xyzw", (Q(),), (F4,)),
+    Entry("quat_slerp", (Q("q0"), Q("q1"), _a("t", "fraction")), (F4,)),
+    Entry("quat_distance", (Q(), Q("r")), (F,)),
+    Entry("matrix_distance", (R33("R1"), R33("R2")), (F,)),
+    Entry("quat_mean", (_a("q", "quats", "(..., N, 4)"), WEIGHTS), (F4,)),
+    Entry(
+        "quat_identity",
+        (),
+        (F4,),
+        {"shape": (2,)},
+        batch=False,
+        note="no array argument: its batch shape is its `shape` option",
+    ),
+    Entry(
+        "quat_random",
+        (_a("key", "key", batch=False, diff=False),),
+        (F4,),
+        {"shape": (2,)},
+        batch=False,
+        note="its batch shape is its `shape` option",
+    ),
+    # Jacobians and rate matrices
+    Entry("euler_jacobian", (E(),), ((9, 3),), batch=False, note=JACOBIAN_BATCHES),
+    Entry("euler_rate_matrix", (E(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("gimbal_lock_margin", (E(),), (F,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("quat_jacobian", (Q(),), ((9, 4),), batch=False, note=JACOBIAN_BATCHES),
+    Entry("quat_rate_matrix", (Q(),), ((3, 4),), batch=False, note=JACOBIAN_BATCHES),
+    Entry("rotvec_jacobian", (V(),), ((9, 3),), batch=False, note=JACOBIAN_BATCHES),
+    Entry("rotvec_rate_matrix", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("so3_left_jacobian", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("so3_left_jacobian_inv", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("so3_right_jacobian", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("so3_right_jacobian_inv", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("singular_values", (_a("J", "jacobian"),), (F3,), batch=False, note=JACOBIAN_BATCHES),
+    Entry(
+        "numerical_rank",
+        (_a("J", "jacobian", diff=False),),
+        (F,),
+        out="int",
+        batch=False,
+        note=JACOBIAN_BATCHES,
+    ),
+    # fitting
+    Entry("kabsch", (*SRC_DST, WEIGHTS), (F33,), batch=False, note=FIT_BATCHES),
+    Entry("horn", (*SRC_DST, WEIGHTS), (F4,), batch=False, note=FIT_BATCHES),
+    Entry("umeyama", (*SRC_DST, WEIGHTS), (F33, F3, F), batch=False, note=FIT_BATCHES),
+    Entry(
+        "fit_is_degenerate", (*SRC_DST, WEIGHTS), (F,), out="bool", batch=False, note=FIT_BATCHES
+    ),
+    Entry(
+        "fit_rotation",
+        SRC_DST,
+        None,
+        out="object",
+        batch=False,
+        note="an iterative solver: its batch shapes are tested in test_fitting",
+    ),
+    # tools and interop
+    Entry(
+        "identify_euler_convention",
+        (R33(), _a("angles", "angles", diff=False)),
+        None,
+        out="object",
+        jit=False,
+        batch=False,
+        note="builds a table in Python: not traceable",
+    ),
+    Entry("to_scipy", (Q(),), None, out="object", jit=False, batch=False, note="SciPy object"),
+    Entry(
+        "from_scipy",
+        (_a("rotation", "scipy", batch=False, diff=False),),
+        (F4,),
+        jit=False,
+        batch=False,
+        note="takes a SciPy object",
+    ),
+    Entry("to_jaxlie", (Q(),), None, out="object", batch=False, note="jaxlie object"),
+    Entry(
+        "from_jaxlie",
+        (_a("so3", "jaxlie", batch=False, diff=False),),
+        (F4,),
+        batch=False,
+        note="takes a jaxlie object",
+    ),
+]
+REGISTRY = {e.name: e for e in ENTRIES}
+assert len(REGISTRY) == len(ENTRIES), "one entry per function"
+
+#: Public names that are classes, not functions: results, not part of the registry.
+CLASSES = ("ConventionMatch", "EulerIdentification", "FitResult")
+
+
+def sample(kind: str, shape=(), seed=0):
+    """A valid value of an array `kind` with batch shape `shape` (float64 NumPy)."""
+    return KINDS[kind].sample(np.random.default_rng(seed), tuple(shape))
+
+
+def example(entry: Entry | str, shape=(), seed=0):
+    """Valid arguments of `entry` with batch shape `shape` on the batched arrays: NumPy
+    float64 (complex128) arrays, and the objects the non-array arguments take."""
+    entry = REGISTRY[entry] if isinstance(entry, str) else entry
+    out = []
+    for i, arg in enumerate(entry.args):
+        # The seed of an argument: the same kind in two places gets two values, except
+        # a fit's src and dst, which go together.
+        s = seed * 1000 + (i if arg.kind != "rotated_points" else i - 1)
+        out.append(_object(arg.kind, s) if not arg.array else sample(arg.kind, shape, s))
+    return tuple(out)
+
+
+def _object(kind, seed):
+    if kind == "key":
+        import jax
+
+        return jax.random.key(seed)
+    q = sample("quat", (), seed)
+    if kind == "scipy":
+        from scipy.spatial.transform import Rotation
+
+        return Rotation.from_quat(np.roll(q, -1))
+    if kind == "jaxlie":
+        return jaxrot.to_jaxlie(q)
+    raise ValueError(kind)
+
+
+def array_args(entry: Entry):
+    """(index, Arg) of the array arguments."""
+    return [(i, a) for i, a in enumerate(entry.args) if a.array]
+
+
+def leaves(out):
+    """The outputs of a call as a list of NumPy arrays (objects by their arrays)."""
+    import jax
+
+    if type(out).__name__ == "Rotation":
+        return [np.asarray(out.as_quat())]
+    if type(out).__name__ == "SO3":
+        return [np.asarray(out.wxyz)]
+    if type(out).__name__ == "EulerIdentification":
+        best = out.nearest
+        return [np.asarray(best.error), np.asarray(len(out.matches))]
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(out)]
