@@ -102,6 +102,8 @@ def test_float32_lane(report, name):
             assert np.all(np.isfinite(values[finite])), f"{what}: not finite where float64 is"
             if name in NOT_COMPARED:
                 continue
+            if entry.out == "object" and leaf["dtype"].startswith("int"):
+                continue  # a solver's step count: float32 may take more steps
             err = np.abs(values - r)[finite]
             bound = TOL * np.maximum(1.0, np.abs(r[finite]))
             assert np.all(err <= bound), f"{what}: float32 {values} vs float64 {r}"

@@ -576,14 +576,17 @@ def _atan_ratio_values(dtype):
     s2, w = jnp.asarray(s2, dtype), jnp.asarray(w, dtype)
     f = _safe.atan_ratio
 
-    @jax.jit
-    def all_orders(s2, w):
-        return (
-            jax.vmap(f)(s2, w),
-            jax.vmap(jax.grad(f, argnums=(0, 1)))(s2, w),
-            jax.vmap(jax.hessian(f, argnums=(0, 1)))(s2, w),
+    def one(a, b):
+        # Forward over reverse along both axes, as `jax.hessian`, with the value and the
+        # gradient from the same pass.
+        g = jax.value_and_grad(f, argnums=(0, 1))
+        eye = jnp.eye(2, dtype=a.dtype)
+        (v, (ga, gb)), (_, (ha, hb)) = jax.vmap(lambda ta, tb: jax.jvp(g, (a, b), (ta, tb)))(
+            eye[0], eye[1]
         )
+        return v[0], (ga[0], gb[0]), ((ha[0], ha[1]), (hb[0], hb[1]))
 
+    all_orders = jax.jit(jax.vmap(one))
     return (np.asarray(s2), np.asarray(w)), jax.tree_util.tree_map(np.asarray, all_orders(s2, w))
 
 

@@ -14,6 +14,7 @@ from .helpers import (
     assert_quat_canonical,
     assert_quat_close,
     assert_rotation_matrices,
+    fast_jit,
     random_quats,
     random_vectors,
     rounded,
@@ -27,12 +28,14 @@ from .helpers import (
 
 class _Jitted:
     """jaxrot's functions, each jitted (one compiled program per function, argument
-    shapes and dtypes; the tests call them at a few shapes), instead of op by op."""
+    shapes and dtypes; the tests call them at a few shapes), instead of op by op. Each
+    program runs once or twice, so it is compiled without backend optimisation (the
+    tolerances against SciPy are thousands of ulps)."""
 
     STATIC = {"quat_random": ("shape", "dtype"), "quat_identity": ("shape", "dtype")}
 
     def __getattr__(self, name):
-        fn = jax.jit(getattr(jaxrot, name), static_argnames=self.STATIC.get(name, ()))
+        fn = fast_jit(getattr(jaxrot, name), static_argnames=self.STATIC.get(name, ()))
         setattr(self, name, fn)
         return fn
 
