@@ -1,5 +1,5 @@
-"""pytest configuration: float64 on for the suite, no implicit rank promotion, and the
-shared fixtures.
+"""pytest configuration: float64 on for the suite, no implicit rank promotion, hypothesis
+profiles, and the shared fixtures.
 
 JAX is not imported here: the xdist controller process only collects and schedules, and
 importing JAX there would cost every run about 200 MB. Workers get float64 and the
@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from ._params import BATCH_SHAPES, DTYPES
 
@@ -21,6 +22,12 @@ os.environ["JAX_ENABLE_X64"] = "1"
 # The library promises no implicit rank promotion: broadcasting between arrays of
 # different ranks raises, so every such broadcast in jaxrot and in the tests is explicit.
 os.environ["JAX_NUMPY_RANK_PROMOTION"] = "raise"
+
+# Hypothesis: "ci" (the default) is reproducible and quick, with half hypothesis's
+# default number of examples; "dev" searches ten times longer. HYPOTHESIS_PROFILE=dev.
+settings.register_profile("ci", max_examples=50, deadline=None, derandomize=True)
+settings.register_profile("dev", max_examples=500, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture(params=DTYPES, ids=lambda d: np.dtype(d).name)
