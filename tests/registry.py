@@ -12,6 +12,7 @@ lane imports it in a process with x64 off).
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -135,9 +136,22 @@ class Entry:
     def fn(self):
         return getattr(jaxrot, self.name)
 
+    def split(self, args):
+        """`args` (in the order of `self.args`) as (positional, keyword) arguments: the
+        ones that the signature makes keyword-only (`weights`) go by name."""
+        params = inspect.signature(self.fn).parameters
+        positional, named = [], {}
+        for arg, value in zip(self.args, args, strict=False):
+            if params[arg.name].kind is inspect.Parameter.KEYWORD_ONLY:
+                named[arg.name] = value
+            else:
+                positional.append(value)
+        return [*positional, *args[len(self.args) :]], named
+
     def __call__(self, *args, **options):
         """The function on `args` with this entry's options (overridden by `options`)."""
-        return self.fn(*args, **{**self.options, **options})
+        positional, named = self.split(args)
+        return self.fn(*positional, **{**named, **self.options, **options})
 
 
 def _a(name, kind, expects=None, **kw):
@@ -295,7 +309,7 @@ REGISTRY = {e.name: e for e in ENTRIES}
 assert len(REGISTRY) == len(ENTRIES), "one entry per function"
 
 #: Public names that are classes, not functions: results, not part of the registry.
-CLASSES = ("ConventionMatch", "EulerIdentification", "FitResult")
+CLASSES = ("ConventionMatch", "EulerIdentification", "FitResult", "FitStatus")
 
 
 def sample(kind: str, shape=(), seed=0):
@@ -348,3 +362,9 @@ def leaves(out):
         best = out.nearest
         return [np.asarray(best.error), np.asarray(len(out.matches))]
     return [np.asarray(x) for x in jax.tree_util.tree_leaves(out)]
+
+
+def call(fn, name: str, args, **options):
+    """`fn` (the public function `name`, or a wrapper of it) on the registry-ordered `args`."""
+    positional, named = REGISTRY[name].split(list(args))
+    return fn(*positional, **named, **options)

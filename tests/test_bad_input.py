@@ -43,15 +43,15 @@ def test_wrong_trailing_shape(name, args, i, expected):
     # The valid call works: it traces (where it can be traced; shape errors are raised
     # while tracing), else it runs.
     if registry.REGISTRY[name].jit:
-        jax.eval_shape(fn, *args)
+        jax.eval_shape(lambda *a: registry.call(fn, name, a), *args)
     else:
-        fn(*args)
-    arg_name = list(inspect.signature(fn).parameters)[i]
+        registry.call(fn, name, args)
+    arg_name = registry.REGISTRY[name].args[i].name
     bad, got = BAD[expected]
     args = list(args)
     args[i] = bad
     with pytest.raises(ValueError) as info:
-        fn(*args)
+        registry.call(fn, name, args)
     msg = str(info.value)
     assert name in msg, f"message does not name the function: {msg!r}"
     assert re.search(rf"\b{re.escape(arg_name)}\b", msg), f"no argument `{arg_name}`: {msg!r}"
@@ -270,7 +270,7 @@ KIND_CASES = [
 @pytest.mark.parametrize("name,args,i", KIND_CASES)
 def test_wrong_kind_of_input_names_function_and_argument(name, args, i):
     fn = getattr(jaxrot, name)
-    arg_name = list(inspect.signature(fn).parameters)[i]
+    arg_name = registry.REGISTRY[name].args[i].name
     valid = np.asarray(args[i], dtype=np.float64)
     bads = [
         (valid + 0j, "complex128"),  # complex
@@ -282,7 +282,8 @@ def test_wrong_kind_of_input_names_function_and_argument(name, args, i):
     for bad, what in bads:
         broken = list(args)
         broken[i] = bad
-        msg = raise_type_error(fn, name, arg_name, *broken)
+        positional, named = registry.REGISTRY[name].split(broken)
+        msg = raise_type_error(fn, name, arg_name, *positional, **named)
         assert msg.startswith(f"{name}: "), f"message does not name the function: {msg!r}"
         assert f"`{arg_name}`" in msg, f"no argument `{arg_name}`: {msg!r}"
         assert what in msg, msg

@@ -28,8 +28,15 @@ def test_registry_covers_every_public_function():
 def test_registry_entry_matches_the_function(name):
     entry = registry.REGISTRY[name]
     params = list(inspect.signature(entry.fn).parameters.values())
+    # The entry's arguments: the leading positional parameters, in order, then any
+    # keyword-only data arguments (`weights`), in signature order.
     positional = [p.name for p in params if p.kind == p.POSITIONAL_OR_KEYWORD]
-    assert [a.name for a in entry.args] == positional[: len(entry.args)], name
+    keyword = [p.name for p in params if p.kind == p.KEYWORD_ONLY]
+    names = [a.name for a in entry.args]
+    lead = [n for n in names if n in positional]
+    assert lead == positional[: len(lead)], name
+    rest = names[len(lead) :]
+    assert rest == [n for n in keyword if n in rest], name
     for key in entry.options:
         assert key in {p.name for p in params}, f"{name}: no option {key}"
     args = registry.example(entry)
