@@ -397,6 +397,11 @@ def _joint(fns):
     return lambda x: jnp.concatenate([jnp.reshape(f(x), (-1,)) for _, f in fns])
 
 
+@functools.cache
+def _case_labels(name):
+    return _labels(CASES[name][0], _special(name).shape[-1])
+
+
 def _labels(fns, n_in):
     """Output-row label of the joint function, for error messages."""
     x = jax.ShapeDtypeStruct((n_in,), jnp.float64)
@@ -438,35 +443,29 @@ def _inputs(name, dtype):
 
 
 @functools.cache
-def _other_jacobians(dtype):
-    names = [k for k in CASES if "." not in k]
-    inputs = {n: _inputs(n, dtype) for n in names}
-    run = jax.jit(
-        lambda inputs: {n: _case_jacobians(CASES[n][0], *inputs[n]) for n in names},
-        compiler_options=FAST_COMPILE,
-    )
-    return jax.device_get(run(inputs))
-
-
-@functools.cache
 def jacobians(dtype, name):
     """jacfwd, jacrev (and, in float64, central FD at the random points) of one case.
 
-    The cases other than the Euler ones are all different and run as one XLA program.
-    The 48 Euler cases run eagerly: their inputs and outputs have the same shapes for all
-    24 conventions, so after the first one nearly every primitive comes from JAX's
-    compilation cache, which is far cheaper than compiling a program per convention.
+    The cases other than the Euler ones are all different: each runs as one XLA program
+    (XLA's compile time grows faster than the program, so one program per case is
+    cheaper than one for all of them). The 48 Euler cases run eagerly: their inputs and
+    outputs have the same shapes for all 24 conventions, so after the first one nearly
+    every primitive comes from JAX's compilation cache, which is far cheaper than
+    compiling a program per convention.
     """
     if "." not in name:
-        return _other_jacobians(dtype)[name]
+        run = jax.jit(
+            lambda inputs: _case_jacobians(CASES[name][0], *inputs),
+            compiler_options=FAST_COMPILE,
+        )
+        return jax.device_get(run(_inputs(name, dtype)))
     return jax.device_get(_case_jacobians(CASES[name][0], *_inputs(name, dtype)))
 
 
 def _check_case(name, dtype):
-    fns = CASES[name][0]
     res = jacobians(dtype, name)
     X = _special(name)
-    labels = _labels(fns, X.shape[-1])
+    labels = _case_labels(name)
     Jf, Jr = res["fwd"], res["rev"]
     for mode, J in (("jacfwd", Jf), ("jacrev", Jr)):
         bad = ~np.isfinite(J)
@@ -697,30 +696,24 @@ def _lock_matrices(seq):
 def test_matrix_to_euler_round_trip_at_exact_lock(dtype):
     """Angles from a matrix at exact lock reproduce it, with the third angle 0."""
     atol = 1e-12 if dtype == np.float64 else 1e-5
-    lock = {s: jnp.asarray(_lock_matrices(s), dtype) for s in EULER_SEQS}
-    cube = jnp.asarray(cube_rotations(), dtype)  # exact, several of them at lock
-
-    # Eagerly: the 24 conventions share shapes, so the primitives compile once.
-    def round_trip(lock, cube):
-        out = {}
-        for s in EULER_SEQS:
-            a = jaxrot.matrix_to_euler(lock[s], s)
-            b = jaxrot.matrix_to_euler(cube, s)
-            out[s] = (
-                a,
-                jaxrot.euler_to_matrix(a, s),
-                jaxrot.euler_to_matrix(b, s),
-                jaxrot.euler_is_gimbal_locked(a, s),
-            )
-        return out
-
-    for s, (a, Ra, Rb, locked) in round_trip(lock, cube).items():
+    cube = cube_rotations()  # exact, several of them at lock
+    lock = {s: _lock_matrices(s) for s in EULER_SEQS}
+    n_lock = len(lock["xyz"])
+    # One batch per convention, lock matrices then cube rotations: run eagerly, the 24
+    # conventions share its shape, so the primitives compile once.
+    mats = {s: jnp.asarray(np.concatenate([lock[s], cube]), dtype) for s in EULER_SEQS}
+    for s in EULER_SEQS:
+        a = jaxrot.matrix_to_euler(mats[s], s)
+        R = np.asarray(jaxrot.euler_to_matrix(a, s))
+        locked = np.asarray(jaxrot.euler_is_gimbal_locked(a, s))[:n_lock]
+        M = mats[s]
         assert a.dtype == dtype
-        assert_close(Ra, lock[s], atol, f"round trip at lock {s}")
-        assert_close(Rb, cube, atol, f"round trip of the cube rotations {s}")
+        assert_close(R[:n_lock], M[:n_lock], atol, f"round trip at lock {s}")
+        assert_close(R[n_lock:], M[n_lock:], atol, f"round trip of the cube rotations {s}")
         # The documented convention: at lock the third angle is 0.
-        assert np.all(np.asarray(a)[:, 2] == 0.0), f"{s}: third angle at lock {a[:, 2]}"
-        assert np.all(np.asarray(locked)), f"{s}: recovered angles not flagged as locked"
+        a = np.asarray(a)[:n_lock]
+        assert np.all(a[:, 2] == 0.0), f"{s}: third angle at lock {a[:, 2]}"
+        assert np.all(locked), f"{s}: recovered angles not flagged as locked"
 
 
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
