@@ -91,17 +91,19 @@ def euler_ranks(request):
         for i, s in enumerate(EULER_SEQS)
     }
 
-    @fast_jit
-    def ranks(grids):
-        return {
-            s: jnp.stack(
-                [numerical_rank(euler_rate_matrix(a, s)), numerical_rank(euler_jacobian(a, s))]
-            )
-            for s, a in grids.items()
-        }
-
-    out = jax.device_get(ranks({k: jnp.asarray(v, dtype) for k, v in grids.items()}))
-    return {s: (r[:, :n_away], r[:, n_away:]) for s, r in out.items()}
+    # Eagerly: every convention has the same shapes, so after the first one the
+    # primitives come from JAX's compilation cache (cheaper than one program for all 24).
+    out = {}
+    for s, a in grids.items():
+        a = jnp.asarray(a, dtype)
+        r = np.stack(
+            [
+                np.asarray(numerical_rank(euler_rate_matrix(a, s))),
+                np.asarray(numerical_rank(euler_jacobian(a, s))),
+            ]
+        )
+        out[s] = (r[:, :n_away], r[:, n_away:])
+    return out
 
 
 @pytest.mark.parametrize("seq", EULER_SEQS)
@@ -223,15 +225,11 @@ def test_gimbal_lock_margin_closed_form(dtype):
         a[:4, 1] = _lock_mid(s) + tuple(m + (0.05 if m <= 0 else -0.05) for m in _lock_mid(s))
         angles[s] = a
 
-    @fast_jit
-    def margins(angles):
-        return {
-            s: (gimbal_lock_margin(a, s), jnp.abs(jnp.linalg.det(euler_rate_matrix(a, s))))
-            for s, a in angles.items()
-        }
-
-    got = margins({k: jnp.asarray(v, dtype) for k, v in angles.items()})
-    for s, (m, det) in got.items():
+    # Eagerly, as in `euler_ranks`: the 24 conventions share their shapes.
+    for s, a in angles.items():
+        a = jnp.asarray(a, dtype)
+        m = gimbal_lock_margin(a, s)
+        det = np.abs(np.linalg.det(np.asarray(euler_rate_matrix(a, s), np.float64)))
         mid = angles[s].astype(dtype).astype(np.float64)[:, 1]
         if is_proper(s):
             want, want_det = np.sqrt(1 - np.abs(np.cos(mid))), np.abs(np.sin(mid))
