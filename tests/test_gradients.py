@@ -8,9 +8,10 @@ about the coordinate axes and random axes, quaternions with w = 0 and non-unit o
 at and within 1e-9 of gimbal lock for all 24 conventions. Both must be finite and agree.
 At random points, in float64, both must also agree with central finite differences.
 
-The Jacobians are evaluated eagerly (no `jit`): every grid has the same shape for all
-24 conventions, so each primitive is compiled once and reused, which on CPU is much
-cheaper than compiling one XLA program per convention and mode.
+The Euler Jacobians are evaluated eagerly (no `jit`): every grid has the same shape for
+all 24 conventions, so each primitive is compiled once and reused, which on CPU is much
+cheaper than compiling one XLA program per convention and mode. The other cases are all
+different and compile as one XLA program each.
 """
 
 import functools

@@ -1,8 +1,9 @@
 """Jacobian tools: Euler rate matrices and gimbal lock, quaternion and rotation-vector
 tangent Jacobians, numerical rank, and the closed-form SO(3) Jacobians.
 
-Every check is batched over a whole grid in one jitted call per dtype, to keep the
-number of compilations small.
+Every check is batched over a whole grid, to keep the number of compilations small: in
+one jitted call per dtype, or, for the loops over the 24 Euler conventions, eagerly
+(the conventions share their shapes, so each primitive compiles once).
 """
 
 import jax
