@@ -601,19 +601,19 @@ def test_matrix_to_euler_derivative_at_lock_is_the_third_zero_branch():
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 def test_second_derivatives_at_zero(dtype):
     @fast_jit
-    def hessians(zero, tiny, one):
+    def hessians(v, one):
+        # v = (0, 1e-12 (1, 1, 1)): one vmapped Hessian per map instead of two.
         return (
-            jax.hessian(jaxrot.rotvec_to_matrix)(zero),
-            jax.hessian(jaxrot.rotvec_to_quat)(zero),
+            jax.vmap(jax.hessian(jaxrot.rotvec_to_matrix))(v),
+            jax.vmap(jax.hessian(jaxrot.rotvec_to_quat))(v),
             jax.hessian(jaxrot.quat_to_matrix)(one),
             jax.jacfwd(jax.jacfwd(jaxrot.quat_to_matrix))(one),
-            jax.hessian(jaxrot.rotvec_to_matrix)(tiny),
-            jax.hessian(jaxrot.rotvec_to_quat)(tiny),
         )
 
-    H_R, H_q, H_Q, H_Q_ff, H_R_tiny, H_q_tiny = hessians(
-        jnp.zeros(3, dtype), jnp.full(3, 1e-12, dtype), jnp.array([1.0, 0.0, 0.0, 0.0], dtype)
-    )
+    v = jnp.asarray(np.stack([np.zeros(3), np.full(3, 1e-12)]), dtype)
+    H_Rv, H_qv, H_Q, H_Q_ff = hessians(v, jnp.array([1.0, 0.0, 0.0, 0.0], dtype))
+    H_R, H_R_tiny = H_Rv
+    H_q, H_q_tiny = H_qv
     for H in (H_R, H_q, H_Q, H_R_tiny, H_q_tiny):
         assert H.dtype == dtype and np.all(np.isfinite(np.asarray(H)))
     # ∂²exp/∂v_i∂v_j at 0 = (S_i S_j + S_j S_i)/2; ∂²q/∂v_i∂v_j at 0 = (-δ_ij/4, 0).
