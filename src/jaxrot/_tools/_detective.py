@@ -247,6 +247,114 @@ def _describe(seq: str, active: bool, negated: bool, degrees: bool) -> tuple[str
     return name, call
 
 
+# The 24 conventions in the contract's order: each axis sequence extrinsic, then intrinsic.
+_SEQS = tuple(s for axes in _AXIS_SEQUENCES for s in (axes, axes.upper()))
+# The variants of a convention, in the order of the error array's axes 1 and 2.
+_NEGATED = (False, True)
+_ACTIVE = (True, False)
+_ENTRIES = tuple(f"r{i + 1}{j + 1}" for i in range(3) for j in range(3))
+
+
+def _checked_inputs(R, angles, degrees, atol):
+    """Validate the arguments of `identify_euler_convention`: `R` (..., 3, 3) and `angles`
+    (..., 3) of one floating dtype, broadcast to one non-empty batch; `degrees` a bool;
+    `atol` a float (the dtype's default if None)."""
+    if any(isinstance(x, jax.core.Tracer) for x in (R, angles, atol, degrees)):
+        raise TypeError(
+            f"{_FN} is plain Python and cannot be traced: call it outside jit/vmap/grad"
+        )
+    degrees = check_flag(_FN, "degrees", degrees)
+    atol = check_tolerance(_FN, "atol", atol)
+    R = float_input(_FN, "R", R, (3, 3))
+    angles = float_input(_FN, "angles", angles, (3,))
+    dtype = jnp.result_type(R, angles)
+    batch = check_broadcast(_FN, ("R", "angles"), R.shape[:-2], angles.shape[:-1])
+    if math.prod(batch) == 0:
+        raise ValueError(f"{_FN}: needs at least one matrix, got an empty batch {batch}")
+    if atol is None:
+        atol = _default_atol(dtype)
+    R = jnp.broadcast_to(R.astype(dtype), (*batch, 3, 3))
+    angles = jnp.broadcast_to(angles.astype(dtype), (*batch, 3))
+    return R, angles, bool(degrees), atol
+
+
+def _entry_errors(R, angles, degrees: bool) -> np.ndarray:
+    """The worst absolute error of each entry over the batch, for all 96 candidates.
+
+    `err[s, n, p, i, j]`: convention `_SEQS[s]`, angles negated (`n = 1`) or not,
+    passive (`p = 1`, the transpose) or active, entry (i, j) of `R`; shape
+    (24, 2, 2, 3, 3). Comparing M with Rᵀ is the same as comparing Mᵀ with R, so one
+    matrix per (convention, sign) is enough; the four variants of a convention are
+    evaluated together.
+    """
+    # One convention at a time: stacking all 24 matrices first multiplies the memory of
+    # a large batch (measured: 2.9x the peak for 1e5 matrices), and `jit` over the loop
+    # changes the last bits of the errors.
+    both = jnp.stack([angles, -angles])  # (2, ..., 3): as given, negated
+    RT = jnp.swapaxes(R, -1, -2)
+    batch_axes = tuple(range(1, both.ndim - 1))  # (2, *batch, 3, 3): reduce the batch
+    errs = []
+    for seq in _SEQS:
+        M = euler_to_matrix(both, seq, degrees=degrees)
+        e_active = jnp.max(jnp.abs(M - R), axis=batch_axes)
+        # Transposed back, so that entry (i, j) is always the error of R's entry (i, j).
+        e_passive = jnp.swapaxes(jnp.max(jnp.abs(M - RT), axis=batch_axes), -1, -2)
+        errs.append(jnp.stack([e_active, e_passive], axis=1))
+    return np.asarray(jnp.stack(errs), dtype=np.float64)
+
+
+def _rotation_defects(R) -> tuple[float, float]:
+    """Is R a rotation at all: max over the batch of |RᵀR − I|, and the determinant
+    furthest from +1."""
+    RT = jnp.swapaxes(R, -1, -2)
+    orth = float(np.max(np.abs(np.asarray(RT @ R - jnp.eye(3, dtype=R.dtype)))))
+    dets = np.asarray(jnp.linalg.det(R), dtype=np.float64).reshape(-1)
+    return orth, float(dets[np.argmax(np.abs(dets - 1.0))])
+
+
+def _candidates(errs: np.ndarray, atol: float, degrees: bool) -> list[ConventionMatch]:
+    """The 96 candidates with their names, calls and errors, in the contract's order."""
+    candidates = []
+    for s, seq in enumerate(_SEQS):
+        for n, negated in enumerate(_NEGATED):
+            for p, active in enumerate(_ACTIVE):
+                name, call = _describe(seq, active, negated, degrees)
+                e = errs[s, n, p]
+                candidates.append(
+                    ConventionMatch(
+                        name=name,
+                        seq=seq,
+                        active=active,
+                        negated=negated,
+                        variant=_variant(seq, negated, active),
+                        product=_product(seq, negated, active),
+                        error=float(np.max(e)),
+                        mismatched_entries=tuple(
+                            entry
+                            for entry, err in zip(_ENTRIES, e.reshape(-1), strict=True)
+                            if not err <= atol
+                        ),
+                        call=call,
+                    )
+                )
+    return candidates
+
+
+def _ranked(candidates: list[ConventionMatch], dtype) -> tuple[ConventionMatch, ...]:
+    """Best first: fewest mismatched entries (a misprint in one entry of a textbook
+    matrix shows as a candidate with one wrong entry), then by error. Errors below
+    rounding noise are ties, broken in favour of the plainest reading (angles as given,
+    then active), then in the contract's order. NaN sorts last."""
+    noise = 64 * float(np.finfo(np.dtype(dtype)).eps)
+
+    def key(item):
+        i, c = item
+        e = c.error if math.isfinite(c.error) else math.inf
+        return (len(c.mismatched_entries), max(e, noise), c.negated, not c.active, i)
+
+    return tuple(c for _, c in sorted(enumerate(candidates), key=key))
+
+
 def identify_euler_convention(
     R: Float[ArrayLike, "*batch 3 3"],
     angles: Float[ArrayLike, "*batch 3"],
@@ -312,91 +420,17 @@ def identify_euler_convention(
     result.matches[0].call        # 'jaxrot.euler_to_matrix(angles, "xyz")'
     ```
     """
-    if any(isinstance(x, jax.core.Tracer) for x in (R, angles, atol, degrees)):
-        raise TypeError(
-            f"{_FN} is plain Python and cannot be traced: call it outside jit/vmap/grad"
-        )
-    degrees = check_flag(_FN, "degrees", degrees)
-    atol = check_tolerance(_FN, "atol", atol)
-    R = float_input(_FN, "R", R, (3, 3))
-    angles = float_input(_FN, "angles", angles, (3,))
-    dtype = jnp.result_type(R, angles)
-    R = R.astype(dtype)
-    angles = angles.astype(dtype)
-    batch = check_broadcast(_FN, ("R", "angles"), R.shape[:-2], angles.shape[:-1])
-    if math.prod(batch) == 0:
-        raise ValueError(f"{_FN}: needs at least one matrix, got an empty batch {batch}")
-    if atol is None:
-        atol = _default_atol(dtype)
-
-    R = jnp.broadcast_to(R, (*batch, 3, 3))
-    angles = jnp.broadcast_to(angles, (*batch, 3))
-    both = jnp.stack([angles, -angles])  # (2, ..., 3): as given, negated
-    RT = jnp.swapaxes(R, -1, -2)
-    batch_axes = tuple(range(1, both.ndim - 1))  # (2, *batch, 3, 3): reduce the batch
-
-    # err[s, n, p, i, j]: seq index s, negated n, passive p, worst |error| of entry (i, j)
-    # over the batch. Comparing M with R and with Rᵀ is the same as comparing R with M and
-    # Mᵀ, so one matrix per (seq, sign) is enough.
-    seqs = [s for axes in _AXIS_SEQUENCES for s in (axes, axes.upper())]
-    errs = []
-    for seq in seqs:
-        M = euler_to_matrix(both, seq, degrees=degrees)  # (2, ..., 3, 3)
-        e_active = jnp.max(jnp.abs(M - R), axis=batch_axes)
-        # Transposed back, so that entry (i, j) is always the error of R's entry (i, j).
-        e_passive = jnp.swapaxes(jnp.max(jnp.abs(M - RT), axis=batch_axes), -1, -2)
-        errs.append(jnp.stack([e_active, e_passive], axis=1))
-    errs = np.asarray(jnp.stack(errs), dtype=np.float64)  # (24, 2, 2, 3, 3)
-
-    # max over batch of |RᵀR - I| and of |det R - 1|: is R a rotation at all?
-    eye = jnp.eye(3, dtype=dtype)
-    orth = float(np.max(np.abs(np.asarray(RT @ R - eye))))
-    dets = np.asarray(jnp.linalg.det(R), dtype=np.float64).reshape(-1)
-    det = float(dets[np.argmax(np.abs(dets - 1.0))])
-
-    candidates = []
-    for s, seq in enumerate(seqs):
-        for n, negated in enumerate((False, True)):
-            for p, active in enumerate((True, False)):
-                name, call = _describe(seq, active, negated, degrees)
-                e = errs[s, n, p]
-                wrong = tuple(
-                    f"r{i + 1}{j + 1}" for i in range(3) for j in range(3) if not e[i, j] <= atol
-                )
-                candidates.append(
-                    ConventionMatch(
-                        name=name,
-                        seq=seq,
-                        active=active,
-                        negated=negated,
-                        variant=_variant(seq, negated, active),
-                        product=_product(seq, negated, active),
-                        error=float(np.max(e)),
-                        mismatched_entries=wrong,
-                        call=call,
-                    )
-                )
-
-    # Fewest mismatched entries first (a misprint in one entry of a textbook matrix shows
-    # as a candidate with one wrong entry), then by error. Errors below rounding noise are
-    # ties, broken in favour of the plainest reading (angles as given, then active), then
-    # in the contract's sequence order. NaN sorts last.
-    noise = 64 * float(np.finfo(np.dtype(dtype)).eps)
-
-    def key(item):
-        i, c = item
-        e = c.error if math.isfinite(c.error) else math.inf
-        return (len(c.mismatched_entries), max(e, noise), c.negated, not c.active, i)
-
-    ranked = tuple(c for _, c in sorted(enumerate(candidates), key=key))
-    matches = tuple(c for c in ranked if c.error <= atol)
+    R, angles, degrees, atol = _checked_inputs(R, angles, degrees, atol)
+    errs = _entry_errors(R, angles, degrees)
+    orth, det = _rotation_defects(R)
+    ranked = _ranked(_candidates(errs, atol, degrees), R.dtype)
     return EulerIdentification(
-        matches=matches,
+        matches=tuple(c for c in ranked if c.error <= atol),
         nearest=ranked[0],
         candidates=ranked,
         atol=atol,
-        degrees=bool(degrees),
-        batch_shape=tuple(int(b) for b in batch),
+        degrees=degrees,
+        batch_shape=tuple(int(b) for b in R.shape[:-2]),
         orthogonality_error=orth,
         determinant=det,
     )
