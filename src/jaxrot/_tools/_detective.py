@@ -14,10 +14,15 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import ArrayLike, Float
+from jaxtyping import ArrayLike, Real, Shaped
 
 from .._numerics._checks import check_broadcast, check_flag, check_tolerance, float_input
 from .._representations._euler import _AXIS_SEQUENCES, euler_to_matrix
+
+# What the array arguments take: a JAX or NumPy array, a number, or a (nested) list or
+# tuple of numbers. Only the container is annotated: the function checks the dtype and
+# the shape itself, so that a wrong one gets its message naming the argument.
+_RealArrayLike = Shaped[ArrayLike, "..."] | list | tuple
 
 _FN = "identify_euler_convention"
 
@@ -356,11 +361,11 @@ def _ranked(candidates: list[ConventionMatch], dtype) -> tuple[ConventionMatch, 
 
 
 def identify_euler_convention(
-    R: Float[ArrayLike, "*batch 3 3"],
-    angles: Float[ArrayLike, "*batch 3"],
+    R: _RealArrayLike,
+    angles: _RealArrayLike,
     *,
-    degrees: bool = False,
-    atol: float | None = None,
+    degrees: bool | np.bool_ = False,
+    atol: Real[ArrayLike, ""] | None = None,
 ) -> EulerIdentification:
     """Find every Euler convention that turns `angles` into the matrix `R`.
 

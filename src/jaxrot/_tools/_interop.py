@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Float, Shaped
 
 from .._numerics._checks import float_input
 from .._representations._quaternion import (
@@ -19,6 +19,9 @@ from .._representations._quaternion import (
     quat_normalize,
     quat_to_xyzw,
 )
+
+# Only the container is annotated (see _detective): `float_input` checks dtype and shape.
+_RealArrayLike = Shaped[ArrayLike, "..."] | list | tuple
 
 if TYPE_CHECKING:  # pragma: no cover
     import jaxlie
@@ -37,7 +40,7 @@ def _require(module: str, fn: str, pip_name: str):
         ) from err
 
 
-def to_scipy(q: Float[ArrayLike, "*batch 4"]) -> Rotation:
+def to_scipy(q: _RealArrayLike) -> Rotation:
     """Convert jaxrot quaternions to a SciPy `Rotation`.
 
     jaxrot is scalar-first, SciPy's `Rotation.from_quat` is scalar-last by default, so
@@ -122,7 +125,7 @@ def from_scipy(rotation: Rotation, *, dtype: Any = None) -> Float[Array, "*batch
     return quat_canonicalize(quat_from_xyzw(jnp.asarray(xyzw, dtype=dtype)))
 
 
-def to_jaxlie(q: Float[ArrayLike, "*batch 4"]) -> jaxlie.SO3:
+def to_jaxlie(q: _RealArrayLike) -> jaxlie.SO3:
     """Convert jaxrot quaternions to a `jaxlie.SO3`.
 
     jaxlie also stores unit quaternions scalar-first (`SO3.wxyz`) and acts on column
