@@ -19,11 +19,6 @@ from jaxtyping import ArrayLike, Real, Shaped
 from .._numerics._checks import check_broadcast, check_flag, check_tolerance, float_input
 from .._representations._euler import _AXIS_SEQUENCES, euler_to_matrix
 
-# What the array arguments take: a JAX or NumPy array, a number, or a (nested) list or
-# tuple of numbers. Only the container is annotated: the function checks the dtype and
-# the shape itself, so that a wrong one gets its message naming the argument.
-_RealArrayLike = Shaped[ArrayLike, "..."] | list | tuple
-
 _FN = "identify_euler_convention"
 
 _ELEMENTARY = {"x": "R1", "y": "R2", "z": "R3"}
@@ -360,9 +355,11 @@ def _ranked(candidates: list[ConventionMatch], dtype) -> tuple[ConventionMatch, 
     return tuple(c for _, c in sorted(enumerate(candidates), key=key))
 
 
+# Array arguments are annotated by container only (lists and tuples too): the function
+# checks dtype and shape itself, so that a wrong one gets a message naming the argument.
 def identify_euler_convention(
-    R: _RealArrayLike,
-    angles: _RealArrayLike,
+    R: Shaped[ArrayLike, "..."] | list | tuple,  # noqa: UP037 (jaxtyping: any shape)
+    angles: Shaped[ArrayLike, "..."] | list | tuple,  # noqa: UP037
     *,
     degrees: bool | np.bool_ = False,
     atol: Real[ArrayLike, ""] | None = None,

@@ -20,9 +20,6 @@ from .._representations._quaternion import (
     quat_to_xyzw,
 )
 
-# Only the container is annotated (see _detective): `float_input` checks dtype and shape.
-_RealArrayLike = Shaped[ArrayLike, "..."] | list | tuple
-
 if TYPE_CHECKING:  # pragma: no cover
     import jaxlie
     from scipy.spatial.transform import Rotation
@@ -40,7 +37,9 @@ def _require(module: str, fn: str, pip_name: str):
         ) from err
 
 
-def to_scipy(q: _RealArrayLike) -> Rotation:
+# Array arguments are annotated by container only (lists and tuples too): the function
+# checks dtype and shape itself, so that a wrong one gets a message naming the argument.
+def to_scipy(q: Shaped[ArrayLike, "..."] | list | tuple) -> Rotation:  # noqa: UP037
     """Convert jaxrot quaternions to a SciPy `Rotation`.
 
     jaxrot is scalar-first, SciPy's `Rotation.from_quat` is scalar-last by default, so
@@ -125,7 +124,8 @@ def from_scipy(rotation: Rotation, *, dtype: Any = None) -> Float[Array, "*batch
     return quat_canonicalize(quat_from_xyzw(jnp.asarray(xyzw, dtype=dtype)))
 
 
-def to_jaxlie(q: _RealArrayLike) -> jaxlie.SO3:
+# Container only, as for to_scipy.
+def to_jaxlie(q: Shaped[ArrayLike, "..."] | list | tuple) -> jaxlie.SO3:  # noqa: UP037
     """Convert jaxrot quaternions to a `jaxlie.SO3`.
 
     jaxlie also stores unit quaternions scalar-first (`SO3.wxyz`) and acts on column
