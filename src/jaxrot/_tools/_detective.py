@@ -1,8 +1,8 @@
 """The convention detective: which Euler convention produced this matrix?
 
-The notes warn that "the actual matrices shown in text books (or on slides...) may be
-wrong → check on your own", and advise checking the four variants
-R(a), R(−a), R(a)ᵀ, R(−a)ᵀ. `identify_euler_convention` does that check, for every
+Matrices printed in textbooks and on slides mix conventions (fixed or rotating axes,
+object or frame rotations), so a printed matrix has to be checked against the four
+variants R(a), R(−a), R(a)ᵀ, R(−a)ᵀ. `identify_euler_convention` does that check, for every
 axis sequence at once.
 """
 
@@ -52,9 +52,9 @@ class ConventionMatch:
     - `active`: `True` for an object (active) rotation, `False` for a reference-frame
       (passive) rotation, i.e. the transpose.
     - `negated`: whether the angles had to be negated.
-    - `variant`: which of the notes' four matrices this is, written with the fixed-axes
+    - `variant`: which of the four variants this is, written with the fixed-axes
       product of the letters, e.g. `"R(-a)ᵀ"` where `R(a) = R3(c) R2(b) R1(a)` for "xyz".
-    - `product`: the same matrix as a product of the notes' elementary rotations
+    - `product`: the same matrix as a product of the elementary rotations R1, R2, R3
       R1 = rx, R2 = ry, R3 = rz, e.g. `"R1(a) R2(b) R3(c)"`.
     - `error`: the largest absolute entry error over the whole batch, a Python float
       (NaN if the input contains NaN).
@@ -215,7 +215,7 @@ def _default_atol(dtype) -> float:
 
 
 def _variant(seq: str, negated: bool, active: bool) -> str:
-    # Express the candidate with the notes' R(a) := fixed-axes product of the letters,
+    # Express the candidate with R(a) := fixed-axes product of the letters,
     # using euler(a, UPPER) == euler(-a, lower)ᵀ.
     minus = negated
     transposed = not active
@@ -382,7 +382,7 @@ def identify_euler_convention(
     - × object rotation (active: `R` as is) or reference-frame rotation (passive: `Rᵀ`);
     - × the angles as given, or negated,
 
-    and return those that reproduce `R`. In the notes' terms, with
+    and return those that reproduce `R`. With
     `R(a) = R3(c) R2(b) R1(a)` for `"xyz"`, these are the four variants
     `R(a), R(−a), R(a)ᵀ, R(−a)ᵀ` of each of the 24 conventions, and since
 
