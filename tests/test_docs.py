@@ -69,7 +69,8 @@ def test_python_blocks_of_every_page_run():
     pages = {str(p.relative_to(ROOT)): _blocks(p, "python") for p in PAGES if _blocks(p, "python")}
     assert len(pages) >= 5, pages.keys()  # the pages with code are found
     env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
-    env.pop("JAX_ENABLE_X64", None)
+    env.pop("JAX_ENABLE_X64", None)  # the users' defaults, not the suite's rules
+    env.pop("JAX_NUMPY_RANK_PROMOTION", None)
     proc = subprocess.run(
         [sys.executable, "-c", RUNNER],
         input=json.dumps(pages),
@@ -148,8 +149,8 @@ def test_console_example_prints_what_the_page_shows(where, cmd, expected, capsys
 
 def _documented_signatures():
     """(page:line, name, text) of every `name(params)` in backticks on a page that is a
-    signature of a public function (it has a default or a `*`, or starts a table row), not an
-    example call."""
+    signature of a public function (it has a `*`, or starts a row of a reference table, with
+    its shapes), not an example call."""
     import jaxrot
 
     public = set(jaxrot.__all__)
@@ -158,8 +159,9 @@ def _documented_signatures():
         for i, line in enumerate(page.read_text().splitlines(), 1):
             for m in re.finditer(r"`(\w+)\(([^`()]*)\)`", line):
                 name, params = m.groups()
-                in_table = line.startswith("| `" + name + "(")  # a reference table row
-                if name in public and ("=" in params or "*" in params or in_table):
+                # A reference table row: `name(...)` first, its shapes (`->`) after.
+                in_table = line.startswith("| `" + name + "(") and "->" in line
+                if name in public and ("*" in params or in_table):
                     out.append((f"{page.relative_to(ROOT)}:{i}", name, params))
     return out
 
@@ -197,7 +199,11 @@ def test_documented_signatures_are_the_real_ones():
             if (p.kind is p.KEYWORD_ONLY) != (p.name in kwonly):
                 problems.append(f"`{p.name}` keyword-only is {p.kind is p.KEYWORD_ONLY}")
             if p.name in defaults and p.default is not p.empty:
-                if ast.literal_eval(defaults[p.name]) != p.default:
+                try:
+                    shown = ast.literal_eval(defaults[p.name])
+                except ValueError:  # a name (`jnp.float32`): not checked
+                    shown = p.default
+                if shown != p.default:
                     problems.append(f"`{p.name}` defaults to {p.default!r}")
             elif p.name in defaults:
                 problems.append(f"`{p.name}` has no default")

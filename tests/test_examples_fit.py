@@ -11,6 +11,7 @@ EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "examples" / "fit_rotati
 def test_fit_rotation_example_runs(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
     env.pop("JAXROT_EXAMPLE_OUT", None)
+    env.pop("JAX_NUMPY_RANK_PROMOTION", None)  # the users' default, not the suite's rule
     out_dir = tmp_path / "figures"
     proc = subprocess.run(
         [sys.executable, str(EXAMPLE), "--out", str(out_dir), "--batch", "200"],

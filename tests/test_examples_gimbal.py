@@ -11,6 +11,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "gimbal_lock.py"
 
 def test_gimbal_lock_example(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
+    env.pop("JAX_NUMPY_RANK_PROMOTION", None)  # the users' default, not the suite's rule
     proc = subprocess.run(
         [sys.executable, str(EXAMPLE), "--out", str(tmp_path), "--points", "41"],
         capture_output=True,
