@@ -36,7 +36,12 @@ from .._numerics._checks import (
     check_tolerance,
     float_input,
 )
-from .._numerics._safe import half_cot_term, one_minus_cos_over_sq, theta_minus_sin_over_cube
+from .._numerics._safe import (
+    guarded,
+    half_cot_term,
+    one_minus_cos_over_sq,
+    theta_minus_sin_over_cube,
+)
 from .._numerics._tolerances import compute_dtype
 from .._representations._axis_angle import rotvec_to_matrix
 from .._representations._euler import euler_to_matrix, parse_seq
@@ -348,7 +353,8 @@ def _clusters(s):
 
 
 def _inverse_where(x, zero):
-    return jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, x))
+    """1/x, and 0 (with a zero derivative) where `zero`."""
+    return guarded(~zero, lambda t: 1.0 / t, x, 0.0)
 
 
 @jax.custom_jvp
