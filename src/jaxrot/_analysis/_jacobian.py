@@ -35,6 +35,7 @@ from .._numerics._checks import (
     check_flag,
     check_tolerance,
     float_input,
+    radians_input,
 )
 from .._numerics._safe import (
     guarded,
@@ -73,8 +74,7 @@ _PER_DEGREE = math.pi / 180
 def _radians(fn: str, name: str, x, trailing: tuple[int, ...], degrees):
     """The checked input in radians, and whether it was given in degrees."""
     degrees = check_flag(fn, "degrees", degrees)
-    x = float_input(fn, name, x, trailing)
-    return (jnp.deg2rad(x) if degrees else x), degrees
+    return radians_input(fn, name, x, trailing, degrees=degrees), degrees
 
 
 def _partials(to_matrix: Callable, x):

@@ -105,6 +105,14 @@ def float_input(fn: str, name: str, x, trailing: tuple[int, ...] = ()):
     return x
 
 
+def radians_input(fn: str, name: str, x, trailing: tuple[int, ...] = (), *, degrees):
+    """`float_input` of angles given in degrees where `degrees` (checked with `check_flag`),
+    returned in radians: the first line of every function with a `degrees=` option."""
+    degrees = check_flag(fn, "degrees", degrees)
+    x = float_input(fn, name, x, trailing)
+    return jnp.deg2rad(x) if degrees else x
+
+
 def check_broadcast(fn: str, names: tuple[str, ...], *batch_shapes):
     """Raise a `ValueError` naming the arguments when batch shapes do not broadcast."""
     try:

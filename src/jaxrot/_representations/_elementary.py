@@ -6,7 +6,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._numerics._arrays import stack
-from .._numerics._checks import Flag, RealArrayLike, check_flag, float_input
+from .._numerics._checks import Flag, RealArrayLike, radians_input
 from .._numerics._trig import sincos
 
 
@@ -34,10 +34,7 @@ def axis_rotation_entries(axis: int, c, s) -> list:
 
 
 def _elementary(fn: str, axis: int, angle, degrees):
-    degrees = check_flag(fn, "degrees", degrees)
-    angle = float_input(fn, "angle", angle)
-    if degrees:
-        angle = jnp.deg2rad(angle)
+    angle = radians_input(fn, "angle", angle, degrees=degrees)
     s, c = sincos(angle)
     return axis_rotation(axis, c, s)
 

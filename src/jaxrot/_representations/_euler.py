@@ -13,6 +13,7 @@ from .._numerics._checks import (
     check_flag,
     check_tolerance,
     float_input,
+    radians_input,
 )
 from .._numerics._safe import masked_atan2, safe_atan2, safe_sqrt, wrap_angle
 from .._numerics._tolerances import default_atol, eps
@@ -37,12 +38,6 @@ def parse_seq(fn: str, seq) -> tuple[tuple[int, int, int], bool]:
             f"in uppercase (intrinsic, rotating axes), got {seq!r}"
         )
     return tuple("xyz".index(ch) for ch in seq.lower()), seq.isupper()
-
-
-def _angles(fn: str, angles, degrees):
-    degrees = check_flag(fn, "degrees", degrees)
-    angles = float_input(fn, "angles", angles, (3,))
-    return jnp.deg2rad(angles) if degrees else angles
 
 
 def _entries_product(A: list, B: list) -> list:
@@ -104,7 +99,7 @@ def euler_to_matrix(
     Rotation matrices, shape `(..., 3, 3)`.
     """
     axes, intrinsic = parse_seq("euler_to_matrix", seq)
-    angles = _angles("euler_to_matrix", angles, degrees)
+    angles = radians_input("euler_to_matrix", "angles", angles, (3,), degrees=degrees)
     s, c = sincos(angles)
     # The product of the three elementary rotations, entry by entry with the zeros and ones
     # dropped at trace time (12 multiplications, no batched 3x3 matmuls).
@@ -146,7 +141,7 @@ def euler_to_quat(
     Canonical unit quaternions, shape `(..., 4)`.
     """
     axes, intrinsic = parse_seq("euler_to_quat", seq)
-    angles = _angles("euler_to_quat", angles, degrees)
+    angles = radians_input("euler_to_quat", "angles", angles, (3,), degrees=degrees)
     qs = [_axis_quat(ax, 0.5 * angles[..., n]) for n, ax in enumerate(axes)]
     if intrinsic:
         q = _hamilton(_hamilton(qs[0], qs[1]), qs[2])
@@ -304,7 +299,7 @@ def euler_variants(
     Matrices, shape `(..., 4, 3, 3)`.
     """
     parse_seq("euler_variants", seq)
-    angles = _angles("euler_variants", angles, degrees)
+    angles = radians_input("euler_variants", "angles", angles, (3,), degrees=degrees)
     lower = seq.lower()
     R = euler_to_matrix(angles, lower)
     Rneg = euler_to_matrix(-angles, lower)
@@ -336,7 +331,7 @@ def small_angle_matrix(
     Matrices, shape `(..., 3, 3)`.
     """
     axes, _ = parse_seq("small_angle_matrix", seq)
-    angles = _angles("small_angle_matrix", angles, degrees)
+    angles = radians_input("small_angle_matrix", "angles", angles, (3,), degrees=degrees)
     v = [jnp.zeros_like(angles[..., 0]) for _ in range(3)]
     for n, ax in enumerate(axes):
         v[ax] = v[ax] + angles[..., n]
@@ -371,7 +366,7 @@ def euler_is_gimbal_locked(
     Booleans, shape `(...)`.
     """
     axes, _ = parse_seq("euler_is_gimbal_locked", seq)
-    angles = _angles("euler_is_gimbal_locked", angles, degrees)
+    angles = radians_input("euler_is_gimbal_locked", "angles", angles, (3,), degrees=degrees)
     atol = check_tolerance("euler_is_gimbal_locked", "atol", atol)
     atol = default_atol(angles.dtype) if atol is None else atol
     mid = angles[..., 1]

@@ -7,19 +7,20 @@ import jax.numpy as jnp
 from jaxtyping import Array, Complex, Float
 
 from .._numerics._arrays import stack
-from .._numerics._checks import ComplexArrayLike, Flag, RealArrayLike, check_flag, float_input
+from .._numerics._checks import (
+    ComplexArrayLike,
+    Flag,
+    RealArrayLike,
+    check_flag,
+    float_input,
+    radians_input,
+)
 from .._numerics._tolerances import compute_dtype
 from .._numerics._trig import atan2, sincos
 
 
 def _mat2(a, b, c, d):
     return stack([stack([a, b], -1), stack([c, d], -1)], -2)
-
-
-def _alpha(fn: str, alpha, degrees):
-    degrees = check_flag(fn, "degrees", degrees)
-    alpha = float_input(fn, "alpha", alpha)
-    return jnp.deg2rad(alpha) if degrees else alpha
 
 
 def so2_matrix(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 2 2"]:
@@ -37,7 +38,7 @@ def so2_matrix(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "
 
     Matrices, shape `(..., 2, 2)`.
     """
-    alpha = _alpha("so2_matrix", alpha, degrees)
+    alpha = radians_input("so2_matrix", "alpha", alpha, degrees=degrees)
     s, c = sincos(alpha)
     return _mat2(c, -s, s, c)
 
@@ -83,7 +84,7 @@ def so2_reflection(alpha: RealArrayLike, *, degrees: Flag = False) -> Float[Arra
 
     Matrices, shape `(..., 2, 2)`.
     """
-    alpha = _alpha("so2_reflection", alpha, degrees)
+    alpha = radians_input("so2_reflection", "alpha", alpha, degrees=degrees)
     s, c = sincos(alpha)
     return _mat2(c, s, s, -c)
 
