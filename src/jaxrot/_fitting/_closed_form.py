@@ -42,6 +42,15 @@ def _prepared(src, dst, w):
     return ok, src, dst, unit_weights(w), e_src, e_dst
 
 
+def _call_fit(fn: str, jitted, src, dst, weights, **flags):
+    """The common path of the closed-form fitters: check the points, run `jitted` in the
+    compute dtype with the checked boolean options, and return in the input dtype."""
+    src, dst, w, batch = check_points(fn, src, dst, weights)
+    flags = [check_flag(fn, name, value) for name, value in flags.items()]
+    out = jitted(*in_compute_dtype(src, dst, w), batch, *flags)
+    return jax.tree_util.tree_map(lambda x: x.astype(src.dtype), out)
+
+
 @functools.partial(jax.jit, static_argnames=("batch", "with_translation"))
 def _kabsch_jit(src, dst, w, batch, with_translation):
     ok, src, dst, w, _, _ = _prepared(*broadcast_problems(src, dst, w, batch))
@@ -91,18 +100,11 @@ def kabsch(
     Differentiable, also where singular values repeat; at degenerate input the derivative
     is a pseudo-inverse (finite).
     """
-    fn = "kabsch"
-    src, dst, w, batch = check_points(fn, src, dst, weights)
     # Kabsch 1976 / Arun et al. 1987 / Umeyama 1991: argmax_R tr(Rᵀ H) over SO(3) is
     # U diag(1, 1, d) Vᵀ with d = det(U Vᵀ). Without the last-axis flip the maximiser over
     # O(3) may be a reflection (det -1); diag(1, 1, -1) is the 3-D counterpart of the plane
     # reflection T_alpha, composed in so that det R = +1 (see `project_to_rotation`).
-    r = _kabsch_jit(
-        *in_compute_dtype(src, dst, w),
-        batch,
-        check_flag(fn, "with_translation", with_translation),
-    )
-    return r.astype(src.dtype)
+    return _call_fit("kabsch", _kabsch_jit, src, dst, weights, with_translation=with_translation)
 
 
 def horn_matrix(src, dst, w):
@@ -175,14 +177,7 @@ def horn(
     a negative weight, no positive weight, N = 0) gives NaN. Differentiable; at a repeated
     top eigenvalue the derivative is a pseudo-inverse (finite).
     """
-    fn = "horn"
-    src, dst, w, batch = check_points(fn, src, dst, weights)
-    q = _horn_jit(
-        *in_compute_dtype(src, dst, w),
-        batch,
-        check_flag(fn, "with_translation", with_translation),
-    )
-    return q.astype(src.dtype)
+    return _call_fit("horn", _horn_jit, src, dst, weights, with_translation=with_translation)
 
 
 def umeyama_core(src, dst, w, with_translation: bool, with_scale: bool):
@@ -259,12 +254,12 @@ def umeyama(
     scale is undefined and `s` (and so `t`) is NaN. Input that defines no fit (inf/NaN, a
     negative weight, no positive weight, N = 0) gives NaN in all three.
     """
-    fn = "umeyama"
-    src, dst, w, batch = check_points(fn, src, dst, weights)
-    out = _umeyama_jit(
-        *in_compute_dtype(src, dst, w),
-        batch,
-        check_flag(fn, "with_translation", with_translation),
-        check_flag(fn, "with_scale", with_scale),
+    return _call_fit(
+        "umeyama",
+        _umeyama_jit,
+        src,
+        dst,
+        weights,
+        with_translation=with_translation,
+        with_scale=with_scale,
     )
-    return tuple(x.astype(src.dtype) for x in out)
