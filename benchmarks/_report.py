@@ -90,6 +90,8 @@ def markdown_sections(result):
         out["vmap"] = markdown_vmap(result)
     if result.get("startup"):
         out["startup"] = markdown_startup(result)
+    if result.get("eager"):
+        out["eager"] = markdown_eager(result)
     return out
 
 
@@ -138,6 +140,28 @@ def markdown_startup(result):
         cmd = 'python -c "import jaxrot"' if name == "import jaxrot" else "python -m jaxrot --help"
         lines.append(
             f"| `{cmd}` | {r['time']:.2f} s | {r['import_jax']:.2f} s | {_spread(r['ratio'])} |"
+        )
+    lines.append("")
+    return "\n".join(lines)
+
+
+def markdown_eager(result):
+    e = result["eager"]
+    opts = ", ".join(f"{k}={v!r}" for k, v in e["options"].items())
+    lines = [
+        _measured(result) + f" `fit_rotation(src, dst, {opts})`, float32, N = {e['n']:,}; "
+        f"{result['repeats']} timed runs of each side in turns after the first call of "
+        "each; ratio eager / jit: median (min-max) over the pairs. First call: trace, "
+        "compile and run of a fresh `jax.jit`, on empty caches.",
+        "",
+        "| call | eager | `jax.jit` | eager / jit | first jitted call | HLO instructions |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for name, r in e["rows"].items():
+        label = "fit_rotation" if name == "forward" else "jax.grad of fit_rotation"
+        lines.append(
+            f"| `{label}` | {fmt_t(r['eager'])} | {fmt_t(r['jit'])} | {_spread(r['ratio'])} "
+            f"| {e[f'first_call_{name}']:.2f} s | {e[f'hlo_{name}']:,} |"
         )
     lines.append("")
     return "\n".join(lines)
@@ -313,6 +337,14 @@ def targets(result):
         s = k["scipy_loop"] / k["jaxrot"]
         if s < 20:
             missed.append(f"vmap(kabsch): {s:.1f}x the SciPy loop (< 20)")
+    e = result.get("eager")
+    for name, r in (e or {}).get("rows", {}).items():
+        if r["ratio"]["median"] > 3.0:
+            missed.append(f"eager fit_rotation {name}: {_spread(r['ratio'])}x jit (> 3)")
+    if e and e["first_call_forward"] > 1.5:
+        missed.append(f"fit_rotation first call {e['first_call_forward']:.2f} s (> 1.5)")
+    if e and e["first_call_gradient"] > 3.0:
+        missed.append(f"fit_rotation gradient first call {e['first_call_gradient']:.2f} s (> 3)")
     for r in result.get("vmap") or ():
         if r["ratio"]["median"] > VMAP_TARGET:
             missed.append(

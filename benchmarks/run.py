@@ -72,7 +72,7 @@ from _cases import OPS, PEERS, QUICK_OPS
 from _fitting import bench_fitting
 from _hlo import hlo_profile
 from _ops import bench_ops, bench_primitives, run_scipy_jax, scipy_jax_worker
-from _ratios import bench_startup, bench_vmap
+from _ratios import bench_eager_fit, bench_startup, bench_vmap
 from _report import (
     COLUMNS,
     machine_info,
@@ -85,7 +85,7 @@ from _report import (
 )
 from _timing import block, use_cpu_clock
 
-PARTS = ("ops", "fit", "primitives", "hlo", "vmap", "startup")
+PARTS = ("ops", "fit", "primitives", "hlo", "vmap", "startup", "eager")
 QUICK_PARTS = ("ops", "fit", "vmap")
 
 
@@ -225,6 +225,11 @@ def main(argv=None):
         print("start-up (subprocesses):", flush=True)
         startup = bench_startup(a.startup_repeats)
 
+    eager = None
+    if "eager" in parts:
+        print("eager fit_rotation (against jax.jit of the same call):", flush=True)
+        eager = bench_eager_fit(a.repeats, a.min_time)
+
     result = {
         "machine": info,
         "load_before": load_before,
@@ -239,6 +244,7 @@ def main(argv=None):
         "hlo": profile,
         "vmap": vmap_rows,
         "startup": startup,
+        "eager": eager,
         "malloc": (
             "glibc, MALLOC_MMAP_MAX_=" + os.environ["MALLOC_MMAP_MAX_"]
             if "MALLOC_MMAP_MAX_" in os.environ

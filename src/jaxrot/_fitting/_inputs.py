@@ -71,7 +71,7 @@ def in_compute_dtype(*xs):
     """Cast to the compute dtype (float32 for half precision) before the compiled cores, so
     that float16, bfloat16 and float32 input share one compiled program."""
     cdt = compute_dtype(xs[0].dtype)
-    return [None if x is None else x.astype(cdt) for x in xs]
+    return [x if x is None or x.dtype == cdt else x.astype(cdt) for x in xs]
 
 
 def all_finite(src, dst, w):

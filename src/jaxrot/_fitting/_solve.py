@@ -426,6 +426,8 @@ def _flat_problems(batch, src, dst, w, init, loss_scale):
         if x is None:
             return None
         core = x.shape[x.ndim - core :] if core else ()
+        if x.shape == size + core:
+            return x
         return jnp.reshape(jnp.broadcast_to(x, batch + core), size + core)
 
     init_core = 2 if init is not None and init.ndim >= 2 and init.shape[-2:] == (3, 3) else 1
@@ -633,7 +635,12 @@ def fit_rotation(
     )
 
     def restore(x):
-        x = jnp.reshape(x, batch + x.shape[1:]) if batch else x
-        return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+        # No op where nothing changes: under an eager `jax.grad` every op here is traced
+        # on each call (11 casts cost more than the compiled fit's own dispatch).
+        if batch and x.shape[:1] + x.shape[1:] != batch + x.shape[1:]:
+            x = jnp.reshape(x, batch + x.shape[1:])
+        if jnp.issubdtype(x.dtype, jnp.floating) and x.dtype != dtype:
+            x = x.astype(dtype)
+        return x
 
     return jax.tree_util.tree_map(restore, res)

@@ -53,7 +53,8 @@ def as_float(x, name: str = "x", *, fn: str | None = None):
     try:
         if x is None:
             raise TypeError("None")
-        x = jnp.asarray(x)
+        if not isinstance(x, jax.Array):  # arrays and tracers as they are: no op to trace
+            x = jnp.asarray(x)
     except (TypeError, ValueError) as err:
         # Strings, objects, None (TypeError), ragged nested lists (ValueError): say whose
         # argument it was and what it got.
@@ -75,7 +76,14 @@ def common_float(*xs, names: tuple[str, ...] | None = None, fn: str | None = Non
     names = names or tuple(f"x{i}" for i in range(len(xs)))
     xs = [as_float(x, n, fn=fn) for x, n in zip(xs, names, strict=True)]
     dtype = jnp.result_type(*xs)
-    return [x.astype(dtype) for x in xs]
+    return [x if _is_strong(x, dtype) else x.astype(dtype) for x in xs]
+
+
+def _is_strong(x, dtype) -> bool:
+    """Whether x already is a strongly typed array of `dtype`: then no cast (each one is an
+    op that an eager `jax.grad` traces on every call)."""
+    aval = getattr(x, "aval", None)
+    return x.dtype == dtype and aval is not None and not aval.weak_type
 
 
 def _fmt_shape(shape: tuple) -> str:

@@ -113,15 +113,19 @@ def _first_nonzero_sign(x, y, z):
     return jnp.where(s == 0, 1.0, s)
 
 
-def _canonical(q):
+def _canonical_sign(q):
+    """+-1 of shape (..., 1): the sign that makes q canonical."""
     w, x, y, z = _parts(q)
     s = jnp.where(
         w != 0,
         jnp.sign(w),
         jnp.where(x != 0, jnp.sign(x), jnp.where(y != 0, jnp.sign(y), jnp.sign(z))),
     )
-    s = jnp.where(s == 0, 1.0, s)
-    return q * s[..., None]
+    return jnp.where(s == 0, 1.0, s)[..., None]
+
+
+def _canonical(q):
+    return q * _canonical_sign(q)
 
 
 def quat_multiply(q: RealArrayLike, r: RealArrayLike) -> Float[Array, "*batch 4"]:
@@ -426,27 +430,65 @@ def matrix_to_quat(R: RealArrayLike) -> Float[Array, "*batch 4"]:
 
     Canonical unit quaternions, shape `(..., 4)`.
     """
-    R = float_input("matrix_to_quat", "R", R, (3, 3))
+    return _matrix_to_quat(float_input("matrix_to_quat", "R", R, (3, 3)))
+
+
+def _shepperd_candidates(R, one):
+    """Shepperd's four vectors 4 q_i q of R (`one` = 1), or their tangents for a tangent
+    dR of R (`one` = 0: they are affine in R), and the diagonal terms that choose one."""
     r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
     r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
     r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
     tr = r00 + r11 + r22
-    c0 = stack([1.0 + tr, r21 - r12, r02 - r20, r10 - r01], -1)
-    c1 = stack([r21 - r12, 1.0 + r00 - r11 - r22, r01 + r10, r02 + r20], -1)
-    c2 = stack([r02 - r20, r01 + r10, 1.0 - r00 + r11 - r22, r12 + r21], -1)
-    c3 = stack([r10 - r01, r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22], -1)
-    k = jnp.argmax(stack([tr, r00, r11, r22], -1), axis=-1)[..., None]
-    v = jnp.where(k == 0, c0, jnp.where(k == 1, c1, jnp.where(k == 2, c2, c3)))
-    # A reflection or a singular matrix is no rotation: NaN, not a plausible quaternion.
+    c0 = stack([one + tr, r21 - r12, r02 - r20, r10 - r01], -1)
+    c1 = stack([r21 - r12, one + r00 - r11 - r22, r01 + r10, r02 + r20], -1)
+    c2 = stack([r02 - r20, r01 + r10, one - r00 + r11 - r22, r12 + r21], -1)
+    c3 = stack([r10 - r01, r02 + r20, r12 + r21, one - r00 - r11 + r22], -1)
+    return (c0, c1, c2, c3), stack([tr, r00, r11, r22], -1)
+
+
+def _pick(k, c):
+    return jnp.where(k == 0, c[0], jnp.where(k == 1, c[1], jnp.where(k == 2, c[2], c[3])))
+
+
+def _shepperd_vector(R):
+    """(v, k): the Shepperd vector with the largest 4 q_k^2 (NaN where det R <= 0: a
+    reflection or a singular matrix is no rotation) and its branch k, shape (..., 1)."""
+    c, diag = _shepperd_candidates(R, 1.0)
+    k = jnp.argmax(diag, axis=-1)[..., None]
+    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
+    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
+    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
     det = (
         r00 * (r11 * r22 - r12 * r21)
         - r01 * (r10 * r22 - r12 * r20)
         + r02 * (r10 * r21 - r11 * r20)
     )
-    v = jnp.where((det > 0)[..., None], v, jnp.nan)
+    return jnp.where((det > 0)[..., None], _pick(k, c), jnp.nan), k
+
+
+@jax.custom_jvp
+def _matrix_to_quat(R):
+    v, _ = _shepperd_vector(R)
     # |v| = 4|q_k| >= 2 here, so the plain norm is safe, and (unlike the guarded one) XLA
     # keeps it out of the four output loops: 2-5x faster on the CPU.
     return _canonical(v / jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True)))
+
+
+@_matrix_to_quat.defjvp
+def _matrix_to_quat_jvp(primals, tangents):
+    # A closed form in the primal values: with u = v/|v| and q = s u (s the canonical
+    # sign), dq = s (I - u u^T) dv / |v|, where dv is the same Shepperd branch of dR. It is
+    # linear in dR, so JAX transposes it for reverse mode (one small kernel instead of the
+    # stored intermediates of the differentiated selects), and it differentiates again
+    # (its primal values are plain expressions of R).
+    (R,), (dR,) = primals, tangents
+    v, k = _shepperd_vector(R)
+    n = jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True))
+    u = v / n
+    s = _canonical_sign(u)
+    dv = _pick(k, _shepperd_candidates(dR, 0.0)[0])
+    return s * u, (s / n) * (dv - u * jnp.sum(u * dv, axis=-1, keepdims=True))
 
 
 def quat_canonicalize(q: RealArrayLike) -> Float[Array, "*batch 4"]:
