@@ -128,5 +128,3 @@ def bench_eager_fit(repeats, min_time, n=1000):
         )
     out["rows"] = rows
     return out
-
-

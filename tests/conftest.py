@@ -7,21 +7,42 @@ rank-promotion rule from environment variables, read when the first test module 
 JAX.
 """
 
-import ctypes
-import ctypes.util
 import os
-import sys
 
 import numpy as np
 import pytest
 from hypothesis import settings
 
+from ._memory import free_compiled_programs
 from ._params import BATCH_SHAPES, DTYPES
 
 os.environ["JAX_ENABLE_X64"] = "1"
 # The library promises no implicit rank promotion: broadcasting between arrays of
 # different ranks raises, so every such broadcast in jaxrot and in the tests is explicit.
 os.environ["JAX_NUMPY_RANK_PROMOTION"] = "raise"
+
+# XLA:CPU spends most of the suite's time compiling programs that then run once on small
+# inputs: without LLVM's optimisation passes and with the classic fusion emitters the
+# whole suite compiles 2-3x faster. These options change how XLA generates machine code,
+# not the program (the HLO passes are the same), but rounding may differ in the last bit
+# (e.g. where LLVM would contract a multiply and an add into an FMA). So the tests whose
+# claims are about the last bits, or about the optimised program itself, run in their own
+# lane with the compiler as users get it (`PIPELINE_FILES`, run by
+# tests/test_default_pipeline.py). JAXROT_TEST_LANE=default-pipeline turns this off.
+FAST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+PIPELINE_FILES = ("test_numerics.py", "test_scale_invariance.py", "test_vmap_programs.py")
+IN_PIPELINE_LANE = os.environ.get("JAXROT_TEST_LANE") == "default-pipeline"
+if not IN_PIPELINE_LANE and "JAXROT_TEST_USER_XLA_FLAGS" not in os.environ:
+    os.environ["JAXROT_TEST_USER_XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "")
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + FAST_XLA_FLAGS).strip()
+
+
+def pytest_ignore_collect(collection_path, config):
+    """The files of the default-pipeline lane are collected there only."""
+    if not IN_PIPELINE_LANE and collection_path.name in PIPELINE_FILES:
+        return True
+    return None
+
 
 # Hypothesis: "ci" (the default) is reproducible and quick, with half hypothesis's
 # default number of examples; "dev" searches ten times longer. HYPOTHESIS_PROFILE=dev.
@@ -49,17 +70,13 @@ def _clear_jax_caches():
     worker's memory to what one module needs.
     """
     yield
-    jax = sys.modules.get("jax")
-    if jax is not None:
-        jax.clear_caches()
-        _malloc_trim()
+    free_compiled_programs()
 
 
-def _malloc_trim():
-    """Give freed memory back to the OS (glibc keeps it otherwise, and RSS only grows)."""
-    name = ctypes.util.find_library("c")
-    if name and sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(name).malloc_trim(0)
-        except (OSError, AttributeError):
-            pass
+@pytest.fixture(autouse=True)
+def _free_programs_after_each_test(request):
+    """In modules that set `FREE_PROGRAMS_AFTER_EACH_TEST = True` (their tests share few
+    programs, and keeping them all grows a worker past 1 GB), free them after every test."""
+    yield
+    if getattr(request.module, "FREE_PROGRAMS_AFTER_EACH_TEST", False):
+        free_compiled_programs()

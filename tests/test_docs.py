@@ -51,6 +51,7 @@ RUNNER = textwrap.dedent(
     pages = json.load(sys.stdin)
     failures = {}
     for page, blocks in pages.items():
+        jax.clear_caches()  # pages are independent: one page's programs in memory at a time
         jax.config.update("jax_enable_x64", False)
         namespace = {"__name__": "__doc_page__"}
         exec(PREAMBLE, namespace)

@@ -24,6 +24,7 @@ from jax.test_util import check_grads
 
 import jaxrot
 
+from ._memory import free_compiled_programs
 from .helpers import (
     EULER_SEQS,
     FAST_COMPILE,
@@ -515,9 +516,36 @@ def test_conversion_gradients(name, dtype):
     _check_case(name, dtype)
 
 
-@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+_EULER_GROUP = [None]
+
+
+@pytest.fixture
+def _one_euler_group_in_memory(kind, dtype):
+    """The eager Euler cases reuse JAX's compiled primitives within a group (one kind, one
+    dtype: the same shapes for all 24 conventions), but hardly across groups; a group's
+    primitives take 0.3-0.8 GB. Dropping them when the group changes keeps the worker
+    to one group's worth."""
+    group = (kind, np.dtype(dtype).name)
+    if _EULER_GROUP[0] not in (None, group):
+        free_compiled_programs()
+    _EULER_GROUP[0] = group
+
+
+@pytest.fixture(autouse=True)
+def _no_programs_kept_after_other_tests(request):
+    """Every other test's programs run once (the Jacobians are cached as values): free them
+    after the test."""
+    yield
+    if request.node.originalname != "test_euler_gradients":
+        free_compiled_programs()
+        _EULER_GROUP[0] = None
+
+
+# The last parameter here varies fastest: a group's 24 conventions run one after another.
 @pytest.mark.parametrize("seq", EULER_SEQS)
 @pytest.mark.parametrize("kind", ["forward", "inverse"])
+@pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
+@pytest.mark.usefixtures("_one_euler_group_in_memory")
 def test_euler_gradients(kind, seq, dtype):
     _check_case(f"{seq}.{kind}", dtype)
 

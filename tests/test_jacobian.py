@@ -45,6 +45,9 @@ from .helpers import (
     without_hook,
 )
 
+# Its tests share few compiled programs: free them after each (conftest.py).
+FREE_PROGRAMS_AFTER_EACH_TEST = True
+
 PUBLIC = (
     "euler_jacobian",
     "euler_rate_matrix",
