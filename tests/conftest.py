@@ -73,10 +73,21 @@ def _clear_jax_caches():
     free_compiled_programs()
 
 
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "shares_compiled_programs: exempt from FREE_PROGRAMS_AFTER_EACH_TEST (the test "
+        "reuses the programs of the tests before it)",
+    )
+
+
 @pytest.fixture(autouse=True)
 def _free_programs_after_each_test(request):
     """In modules that set `FREE_PROGRAMS_AFTER_EACH_TEST = True` (their tests share few
-    programs, and keeping them all grows a worker past 1 GB), free them after every test."""
+    programs, and keeping them all grows a worker past 1 GB), free them after every test
+    not marked `shares_compiled_programs`."""
     yield
-    if getattr(request.module, "FREE_PROGRAMS_AFTER_EACH_TEST", False):
+    if getattr(request.module, "FREE_PROGRAMS_AFTER_EACH_TEST", False) and not (
+        request.node.get_closest_marker("shares_compiled_programs")
+    ):
         free_compiled_programs()

@@ -516,6 +516,10 @@ def test_conversion_gradients(name, dtype):
     _check_case(name, dtype)
 
 
+# Every other test's programs run once (the Jacobians are cached as values): freed after
+# each (conftest.py). The Euler cases keep theirs within a group.
+FREE_PROGRAMS_AFTER_EACH_TEST = True
+
 _EULER_GROUP = [None]
 
 
@@ -531,21 +535,12 @@ def _one_euler_group_in_memory(kind, dtype):
     _EULER_GROUP[0] = group
 
 
-@pytest.fixture(autouse=True)
-def _no_programs_kept_after_other_tests(request):
-    """Every other test's programs run once (the Jacobians are cached as values): free them
-    after the test."""
-    yield
-    if request.node.originalname != "test_euler_gradients":
-        free_compiled_programs()
-        _EULER_GROUP[0] = None
-
-
 # The last parameter here varies fastest: a group's 24 conventions run one after another.
 @pytest.mark.parametrize("seq", EULER_SEQS)
 @pytest.mark.parametrize("kind", ["forward", "inverse"])
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 @pytest.mark.usefixtures("_one_euler_group_in_memory")
+@pytest.mark.shares_compiled_programs
 def test_euler_gradients(kind, seq, dtype):
     _check_case(f"{seq}.{kind}", dtype)
 

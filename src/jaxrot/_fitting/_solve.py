@@ -637,7 +637,7 @@ def fit_rotation(
     def restore(x):
         # No op where nothing changes: under an eager `jax.grad` every op here is traced
         # on each call (11 casts cost more than the compiled fit's own dispatch).
-        if batch and x.shape[:1] + x.shape[1:] != batch + x.shape[1:]:
+        if batch and x.shape != batch + x.shape[1:]:
             x = jnp.reshape(x, batch + x.shape[1:])
         if jnp.issubdtype(x.dtype, jnp.floating) and x.dtype != dtype:
             x = x.astype(dtype)

@@ -433,12 +433,15 @@ def matrix_to_quat(R: RealArrayLike) -> Float[Array, "*batch 4"]:
     return _matrix_to_quat(float_input("matrix_to_quat", "R", R, (3, 3)))
 
 
+def _entries(R):
+    """The nine entries of (..., 3, 3) matrices, row by row."""
+    return tuple(tuple(R[..., i, j] for j in range(3)) for i in range(3))
+
+
 def _shepperd_candidates(R, one):
     """Shepperd's four vectors 4 q_i q of R (`one` = 1), or their tangents for a tangent
     dR of R (`one` = 0: they are affine in R), and the diagonal terms that choose one."""
-    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
-    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
-    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _entries(R)
     tr = r00 + r11 + r22
     c0 = stack([one + tr, r21 - r12, r02 - r20, r10 - r01], -1)
     c1 = stack([r21 - r12, one + r00 - r11 - r22, r01 + r10, r02 + r20], -1)
@@ -456,9 +459,7 @@ def _shepperd_vector(R):
     reflection or a singular matrix is no rotation) and its branch k, shape (..., 1)."""
     c, diag = _shepperd_candidates(R, 1.0)
     k = jnp.argmax(diag, axis=-1)[..., None]
-    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
-    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
-    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _entries(R)
     det = (
         r00 * (r11 * r22 - r12 * r21)
         - r01 * (r10 * r22 - r12 * r20)
