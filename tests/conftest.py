@@ -23,8 +23,9 @@ os.environ["JAX_NUMPY_RANK_PROMOTION"] = "raise"
 
 # XLA:CPU spends most of the suite's time compiling programs that then run once on small
 # inputs: without LLVM's optimisation passes and with the classic fusion emitters the
-# whole suite compiles 2-3x faster. These options change how XLA generates machine code,
-# not the program (the HLO passes are the same), but rounding may differ in the last bit
+# whole suite took 510 instead of 1,055 CPU-s (2 cores, 2026-12-19). These options change
+# how XLA generates machine code, not the program (the HLO passes are the same), but
+# rounding may differ in the last bit
 # (e.g. where LLVM would contract a multiply and an add into an FMA). So the tests whose
 # claims are about the last bits, or about the optimised program itself, run in their own
 # lane with the compiler as users get it (`PIPELINE_FILES`, run by
