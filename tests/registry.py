@@ -241,6 +241,26 @@ ENTRIES = [
         batch=False,
         note="its batch shape is its `shape` option",
     ),
+    # rotation groups
+    Entry(
+        "quat_group",
+        (),
+        ((12, 4),),
+        {"group": "T"},
+        batch=False,
+        note="no array argument: its shape is the group's order",
+    ),
+    Entry(
+        "quat_reduce",
+        (
+            Q(),
+            _a("left", "quats", batch=False, diff=False, optional=True),
+            _a("right", "quats", batch=False, diff=False, optional=True),
+        ),
+        (F4,),
+        batch=False,
+        note="batches: test_groups::test_reduce_batches_jit_vmap (left, right are unbatched)",
+    ),
     # Jacobians and rate matrices
     Entry("euler_jacobian", (E(),), ((9, 3),), batch=False, note=JACOBIAN_BATCHES),
     Entry("euler_rate_matrix", (E(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
@@ -326,7 +346,8 @@ def example(entry: Entry | str, shape=(), seed=0):
         # The seed of an argument: the same kind in two places gets two values, except
         # a fit's src and dst, which go together.
         s = seed * 1000 + (i if arg.kind != "rotated_points" else i - 1)
-        out.append(_object(arg.kind, s) if not arg.array else sample(arg.kind, shape, s))
+        batch = shape if arg.batch else ()
+        out.append(_object(arg.kind, s) if not arg.array else sample(arg.kind, batch, s))
     return tuple(out)
 
 

@@ -39,6 +39,7 @@ from ._representations._euler import (
     quat_to_euler,
     small_angle_matrix,
 )
+from ._representations._groups import quat_group, quat_reduce
 from ._representations._linalg import (
     dyadic,
     is_orthogonal,
@@ -115,6 +116,7 @@ __all__ = [
     "quat_conjugate",
     "quat_distance",
     "quat_from_xyzw",
+    "quat_group",
     "quat_identity",
     "quat_inverse",
     "quat_jacobian",
@@ -125,6 +127,7 @@ __all__ = [
     "quat_normalize",
     "quat_random",
     "quat_rate_matrix",
+    "quat_reduce",
     "quat_right_matrix",
     "quat_rotate",
     "quat_slerp",
