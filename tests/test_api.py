@@ -98,7 +98,7 @@ def test_options_are_keyword_only(name):
 # The input annotations of the array arguments (see docs/api.md): the container type only,
 # so that our own dtype and shape checks give the error (fitting keeps jaxtyping shapes).
 ARRAY_INPUTS = {"RealArrayLike", "RealArrayLike | None", "ComplexArrayLike"}
-STRING_OPTIONS = {"seq", "frame", "loss", "group", "axis"}
+STRING_OPTIONS = {"seq", "frame", "loss", "group"}
 
 
 @pytest.mark.parametrize("name", FUNCTIONS)

@@ -279,10 +279,11 @@ def test_reduce_batches_jit_vmap_and_gradients():
 def test_reduce_eager_dtypes_and_bad_values():
     q = np.array([[0.3, -0.2, 0.9, 0.1], [0.0, 0.0, 0.0, 0.0], [np.nan, 0, 0, 1]])
     g = np.asarray(_group("O"))
-    eager = np.asarray(jaxrot.quat_reduce(q, left=g))
-    jitted = np.asarray(jax.jit(lambda q: jaxrot.quat_reduce(q, left=g))(q))
+    eager = np.asarray(jaxrot.quat_reduce(q, right=g))
+    jitted, i, j = jax.jit(lambda q: jaxrot.quat_reduce(q, right=g, return_indices=True))(q)
     assert_close(eager[0], jitted[0], 1e-15, "eager vs jit")
     assert np.all(np.isnan(eager[1:])) and np.all(np.isnan(jitted[1:])), "zero, NaN -> NaN"
+    assert i is None and np.all(np.asarray(j)[1:] == 0), "indices 0"
     # float32 stays float32 (its values: the float32 lane); a float64 group promotes.
     q32, g32 = q[0].astype(np.float32), g.astype(np.float32)
     assert jax.eval_shape(lambda: jaxrot.quat_reduce(q32, left=g32)).dtype == jnp.float32

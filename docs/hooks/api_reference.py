@@ -20,6 +20,7 @@ SECTIONS = {
     "jaxrot._representations._euler": "Euler angles",
     "jaxrot._representations._axis_angle": "Axis-angle and rotation vectors",
     "jaxrot._representations._quaternion": "Quaternions",
+    "jaxrot._representations._groups": "Rotation groups",
     "jaxrot._analysis._jacobian": "Jacobians, gimbal lock and SO(3) tangent maps",
     "jaxrot._fitting._closed_form": "Fitting rotations to points",
     "jaxrot._fitting._solve": "Fitting rotations to points",

@@ -19,7 +19,7 @@ from ._quaternion import _canonical, _hamilton, _normalize
 
 _GROUP_NAME = re.compile(r"[CD][0-9]+")
 _AXES = "XYZ"
-# Near-ties of |w| (within this many ulp of the largest) go to the first pair: the pick
+# Near-ties of |w| (within this many eps of the largest) go to the first pair: the pick
 # then does not hang on the rounding of the products (FMAs, float32 vs float64).
 _TIE_ULP = 8
 
@@ -260,12 +260,14 @@ def quat_reduce(
     (i, j) = \operatorname*{arg\,max}_{i, j}\ \big|(l_i\, \hat q\, r_j)_w\big|,$$
 
     the largest $|w|$ being the smallest angle $2 \arccos |w|$. As matrices,
-    `quat_to_matrix(reduce(q)) == L_i @ R(q) @ R_j`: `q` is applied after the right
-    element and before the left one. If `left` and `right` are the symmetry groups of two
+    `quat_to_matrix(reduce(q)) == L_i @ R(q) @ R_j` with `L_i = quat_to_matrix(left[i])`
+    and `R_j = quat_to_matrix(right[j])`: `q` is applied after the right element and
+    before the left one. If `left` and `right` are the symmetry groups of two
     objects that `q` rotates, the result is the smallest rotation that aligns them.
     Ties go to the first pair in row-major order ($i$ first, then $j$), as SciPy's
-    `argmax`; pairs whose $|w|$ is within 8 ulp of the largest count as tied (so
-    the pick does not depend on rounding; SciPy may pick another of the tied pairs). A
+    `argmax`; pairs whose $|w|$ is within $8\varepsilon$ of the largest count as tied
+    (so the pick does not depend on rounding; SciPy may pick another of the tied pairs,
+    one with the same $|w|$ up to rounding). A
     group not given is the identity alone, and with neither the result is $\hat q$. The
     result is canonical ($w \ge 0$; SciPy returns $l_i\, \hat q\, r_j$ with either sign).
 
@@ -281,7 +283,8 @@ def quat_reduce(
 
     The reduced quaternions, shape `(..., 4)`; with `return_indices`, the tuple
     `(reduced, i, j)` with integer indices of shape `(...)` into `left` and `right`, each
-    None where that group is None (as SciPy). A zero or NaN `q` gives NaN.
+    None where that group is None (as SciPy). A zero or NaN `q` gives NaN (and the
+    indices 0).
     """
     fn = "quat_reduce"
     return_indices = check_flag(fn, "return_indices", return_indices)
