@@ -80,6 +80,37 @@ def test_groups_are_scipys_groups():
         assert_quat_close(g, ref, 4e-16, f"{what} vs SciPy, in order")  # measured 3.3e-16
 
 
+def _polyhedron(group, axis):
+    """The vertices of the solid whose rotations the group is (SciPy's tests' solids)."""
+    phi = (1 + np.sqrt(5)) / 2
+    if group == "I":
+        x = np.array([[0, -1, -phi], [0, -1, phi], [0, 1, -phi], [0, 1, phi]])
+        return np.concatenate([np.roll(x, k, 1) for k in range(3)])
+    if group == "O":
+        return np.concatenate([np.eye(3), -np.eye(3)])
+    if group == "T":
+        return np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)
+    n, a = int(group[1:]), "XYZ".index(axis)
+    t = 2 * np.pi * np.arange(n) / n
+    ring = np.stack([np.zeros(n), np.cos(t), np.sin(t)], -1)
+    if group[0] == "C":  # a pyramid: the ring and an apex on the axis
+        pts = np.concatenate([ring, [[1.0, 0, 0]]])
+    else:  # a prism: two rings
+        pts = np.concatenate([ring - [1.0, 0, 0], ring + [1.0, 0, 0]])
+    return np.roll(pts, a, 1)
+
+
+def test_groups_fix_their_solids():
+    """Every element maps the solid's vertices onto themselves (a permutation)."""
+    for group, axis in CASES:
+        P = _polyhedron(group, axis)
+        R = sp_quat_to_matrix(np.asarray(jaxrot.quat_group(group, axis=axis)))
+        moved = np.einsum("gij,pj->gpi", R, P)
+        d = np.linalg.norm(moved[:, :, None] - P[None, None], axis=-1)  # (g, p, p')
+        assert d.min(-1).max() < 1e-12, (group, axis)
+        assert np.all(np.sort(d.argmin(-1), -1) == np.arange(len(P))), (group, axis)
+
+
 def test_exact_entries():
     """Half-turns have w == 0 exactly; cos pi/4 == sin pi/4; the multiples of pi/6 give 1/2."""
     for group in ("I", "O", "D7", "C8", "D12"):
@@ -219,7 +250,7 @@ def test_reduce_against_scipy():
         assert_close(got, np.tile([1.0, 0, 0, 0], (ORDERS[name], 1)), 1e-15, name)
 
 
-def _batch_program(q, qs, left, right):
+def _batch_program(q, qs, steps, left, right):
     def f(x):
         return jaxrot.quat_reduce(x, left=left, right=right, return_indices=True)
 
@@ -231,6 +262,7 @@ def _batch_program(q, qs, left, right):
         "single": f(q[0, 0, 0]),
         "jacfwd": jax.vmap(jax.jacfwd(lambda x: f(x)[0]))(qs),
         "jacrev": jax.vmap(jax.jacrev(lambda x: f(x)[0]))(qs),
+        "steps": f(steps)[0],
     }
 
 
@@ -245,7 +277,10 @@ def test_reduce_batches_jit_vmap_and_gradients():
     generic = rng.normal(size=(4, 4))
     special = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], left[17], [0.5, 0.5, 0.5, 0.5]])
     qs = np.concatenate([generic, special])
-    out = fast_jit(_batch_program)(q, qs, left, right)
+    h = 1e-6
+    offsets = np.array([h, -h])[:, None, None] * np.eye(4)  # (sign, direction, 4)
+    steps = generic[:, None, None, :] + offsets
+    out = fast_jit(_batch_program)(q, qs, steps, left, right)
     out = jax.tree_util.tree_map(np.asarray, out)
     r, i, j = out["batched"]
     assert r.shape == (3, 1, 2, 4) and i.shape == j.shape == (3, 1, 2)
@@ -260,20 +295,8 @@ def test_reduce_batches_jit_vmap_and_gradients():
     assert np.all(np.isfinite(jf)) and np.all(np.isfinite(jr))
     assert_close(jf, jr, 1e-14, "jacfwd vs jacrev")
     # Central differences at the generic points (the pick does not change within h).
-    h = 1e-6
-    for n, x in enumerate(generic):
-        fd = np.stack(
-            [
-                (
-                    np.asarray(jaxrot.quat_reduce(x + h * e, left=left, right=right))
-                    - np.asarray(jaxrot.quat_reduce(x - h * e, left=left, right=right))
-                )
-                / (2 * h)
-                for e in np.eye(4)
-            ],
-            -1,
-        )
-        assert_close(jf[n], fd, 1e-8, f"finite difference at point {n}")
+    fd = (out["steps"][:, 0] - out["steps"][:, 1]) / (2 * h)  # (point, direction, 4)
+    assert_close(jf[: len(generic)], np.swapaxes(fd, -1, -2), 1e-8, "finite differences")
 
 
 def test_reduce_eager_dtypes_and_bad_values():
