@@ -270,6 +270,13 @@ ENTRIES = [
         "fit_is_degenerate", (*SRC_DST, WEIGHTS), (F,), out="bool", batch=False, note=FIT_BATCHES
     ),
     Entry(
+        "align_vectors",
+        (_a("a", "points"), _a("b", "points"), WEIGHTS),
+        (F4, F),
+        batch=False,
+        note="batches: test_align_vectors::test_batch_shapes",
+    ),
+    Entry(
         "fit_rotation",
         SRC_DST,
         None,

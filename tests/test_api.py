@@ -24,6 +24,9 @@ CLASSES = [n for n in PUBLIC if inspect.isclass(getattr(jaxrot, n))]
 # test_options_are_keyword_only): `dyadic(x, u)`, `quat_random(key, (3,))`,
 # `euler_to_matrix(a, "zyx")`. `weights` and `dtype` are options: keyword-only.
 POSITIONAL_OPTIONS = {"seq", "u", "shape"}
+# SciPy's signatures, kept where jaxrot offers SciPy's function:
+# `Rotation.align_vectors(a, b, weights=None, return_sensitivity=False)`.
+SCIPY_POSITIONAL = {("align_vectors", "weights")}
 # Required parameters that are not arrays (so need no jaxtyping annotation).
 NON_ARRAY_PARAMETERS = {"key", "rotation", "so3"}
 JAXTYPING = re.compile(r"\b(Float|Shaped|Bool|Int|Integer|UInt|Real|Num|Inexact|Complex|Key)\[")
@@ -92,6 +95,9 @@ def test_options_are_keyword_only(name):
     for p in sig.parameters.values():
         assert p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD), f"{name}(*{p.name})"
         if p.default is not p.empty and p.name not in POSITIONAL_OPTIONS:
+            if (name, p.name) in SCIPY_POSITIONAL:
+                assert p.kind == p.POSITIONAL_OR_KEYWORD, f"{name}: `{p.name}` as in SciPy"
+                continue
             assert p.kind == p.KEYWORD_ONLY, f"{name}: option `{p.name}` must be keyword-only"
 
 

@@ -398,6 +398,7 @@ FLAG_CASES = [
     ("fit_is_degenerate", (P, P), "with_translation"),
     ("fit_rotation", (P, P), "with_translation"),
     ("fit_rotation", (P, P), "with_scale"),
+    ("align_vectors", (P, P), "return_sensitivity"),
 ]
 FLAG_NOT_YET_APPLIED: set[str] = set()
 # Functions whose annotations reject NumPy scalars (`np.bool_`, `np.float32`) that

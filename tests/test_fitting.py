@@ -316,8 +316,9 @@ def test_degenerate_and_nonfinite_input():
     nan_dst = dst.copy()
     nan_dst[6, 4, 1] = np.nan  # NaN input
     w[7, 0] = np.inf  # inf weight
-    expect_degenerate = [False, True, True, True, False, False, False, False]
-    expect_degenerate += [False] * (B - 8)
+    nan_dst[8] = 0.0  # zero-length dst: no information about the rotation (H = 0)
+    expect_degenerate = [False, True, True, True, False, False, False, False, True]
+    expect_degenerate += [False] * (B - 9)
 
     deg = np.asarray(fit_is_degenerate(src, dst, weights=w, with_translation=True))
     assert deg[:6].tolist() == [False, True, True, True, False, False]
@@ -351,8 +352,10 @@ def test_degenerate_and_nonfinite_input():
     assert "inf or NaN" in FitStatus[FitStatus.nonfinite_input]
     # the good problems are unaffected by their bad neighbours
     assert np.all(angle_err(res.matrix[np.array([0, 4, 5])], rot) <= 1e-10)
-    # degenerate problems still return proper rotations, never NaN
-    for i in (1, 2, 3):
+    # degenerate problems still return proper rotations, never NaN (H = 0 included: it is
+    # flagged by `degenerate`, not by the status)
+    assert not invalid[8]
+    for i in (1, 2, 3, 8):
         m = np.asarray(res.matrix[i])
         assert np.all(np.isfinite(m)) and np.isclose(np.linalg.det(m), 1.0)
 
@@ -370,6 +373,26 @@ def test_degenerate_and_nonfinite_input():
     sim = fit_rotation(coincident, coincident @ rot.T, weights=np.ones(N), **SIM)
     assert abs(float(sim.scale) - 1.0) <= 1e-12 and bool(sim.degenerate)
     assert np.all(np.isfinite(np.asarray(sim.matrix)))
+    # no information about the rotation at all (H = 0): NaN from the closed forms, not
+    # an arbitrary rotation (kabsch([[1, 2, 3]], [[0, 0, 0]]) was the identity)
+    zero = np.zeros((N, 3))
+    for s, d, kw in [
+        ([[1.0, 2.0, 3.0]], [[0.0, 0.0, 0.0]], {}),
+        (zero, good, {}),
+        (good, zero, {}),
+        (good[:1], good[:1], {"with_translation": True}),  # one point is its centroid
+        (coincident, good, {"with_translation": True}),
+    ]:
+        assert np.all(np.isnan(np.asarray(kabsch(s, d, **kw)))), (s, d, kw)
+        assert np.all(np.isnan(np.asarray(horn(s, d, **kw))))
+        for x in umeyama(s, d, **kw, with_scale=True):
+            assert np.all(np.isnan(np.asarray(x)))
+        assert bool(fit_is_degenerate(s, d, **kw))
+    # next to good problems in a batch, which are unaffected
+    batch_src = np.stack([good, zero, good])
+    batch_dst = np.stack([good @ rot.T, good, zero])
+    k = np.asarray(kabsch(batch_src, batch_dst))
+    assert np.all(np.isnan(k[1:])) and angle_err(k[0], rot) <= 1e-12
     # NaN in -> NaN out for the closed forms
     assert np.all(np.isnan(np.asarray(kabsch(good, nan_dst[6]))))
     assert np.all(np.isnan(np.asarray(horn(good, nan_dst[6]))))

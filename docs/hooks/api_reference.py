@@ -22,6 +22,7 @@ SECTIONS = {
     "jaxrot._representations._quaternion": "Quaternions",
     "jaxrot._analysis._jacobian": "Jacobians, gimbal lock and SO(3) tangent maps",
     "jaxrot._fitting._closed_form": "Fitting rotations to points",
+    "jaxrot._fitting._align": "Fitting rotations to points",
     "jaxrot._fitting._solve": "Fitting rotations to points",
     "jaxrot._fitting._status": "Fitting rotations to points",
     "jaxrot._fitting._degeneracy": "Fitting rotations to points",

@@ -15,6 +15,7 @@ from ._analysis._jacobian import (
     so3_right_jacobian,
     so3_right_jacobian_inv,
 )
+from ._fitting._align import align_vectors
 from ._fitting._closed_form import horn, kabsch, umeyama
 from ._fitting._degeneracy import fit_is_degenerate
 from ._fitting._solve import fit_rotation
@@ -85,6 +86,7 @@ __all__ = [
     "EulerIdentification",
     "FitResult",
     "FitStatus",
+    "align_vectors",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
     "dyadic",

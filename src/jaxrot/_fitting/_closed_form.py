@@ -20,7 +20,9 @@ from .._representations._quaternion import (
     quat_canonicalize,
     quat_left_matrix,
     quat_right_matrix,
+    quat_to_matrix,
 )
+from ._align import _shortest_arc
 from ._inputs import (
     broadcast_problems,
     check_points,
@@ -28,7 +30,7 @@ from ._inputs import (
     sanitize,
     valid_problem,
 )
-from ._moments import similarity_scale, weighted_moments
+from ._moments import constrains_rotation, similarity_scale, weighted_moments
 from ._scaling import times_pow2, unit_points, unit_weights
 
 
@@ -40,6 +42,15 @@ def _prepared(src, dst, w):
     src, e_src = unit_points(src, w)
     dst, e_dst = unit_points(dst, w)
     return ok, src, dst, unit_weights(w), e_src, e_dst
+
+
+def _single_pair_arc(ok, src, dst):
+    """The shortest arc taking the one `src` point onto the one `dst` point (N = 1), a
+    unit quaternion; finite (for safe derivatives) where the problem is not `ok`."""
+    e_z = jnp.asarray([0.0, 0.0, 1.0], src.dtype)
+    return _shortest_arc(
+        jnp.where(ok[..., None], src[..., 0, :], e_z), jnp.where(ok[..., None], dst[..., 0, :], e_z)
+    )
 
 
 def _call_fit(fn: str, jitted, src, dst, weights, **flags):
@@ -55,6 +66,11 @@ def _call_fit(fn: str, jitted, src, dst, weights, **flags):
 def _kabsch_jit(src, dst, w, batch, with_translation):
     ok, src, dst, w, _, _ = _prepared(*broadcast_problems(src, dst, w, batch))
     h = weighted_moments(src, dst, w, with_translation)[-1]
+    ok = ok & constrains_rotation(h)
+    if src.shape[-2] == 1 and not with_translation:
+        # one pair: of all the minimisers, the shortest rotation (as align_vectors)
+        r = quat_to_matrix(_single_pair_arc(ok, src, dst))
+        return jnp.where(ok[..., None, None], r, jnp.nan)
     # an invalid problem's (zero) H is swapped for I, so its derivative stays finite
     eye = jnp.broadcast_to(jnp.eye(3, dtype=h.dtype), h.shape)
     return guarded(ok[..., None, None], polar_rotation, h, jnp.nan, safe=eye)
@@ -95,10 +111,15 @@ def kabsch(
     Rotation matrices $R$ of shape `(..., 3, 3)` with `dst ≈ R @ src` (always a proper
     rotation), in the dtype of the input. For degenerate input (see `fit_is_degenerate`:
     one or two points with positive weight, or collinear/coincident points) the minimiser
-    is not unique and one of them is returned (still a proper rotation). Input that defines
-    no fit (inf/NaN, a negative weight, no positive weight, N = 0) gives NaN.
-    Differentiable, also where singular values repeat; at degenerate input the derivative
-    is a pseudo-inverse (finite).
+    is not unique and one of them is returned (still a proper rotation); for a single
+    pair (N = 1, without translation) it is the shortest rotation taking the direction of
+    `src` onto that of `dst`, as `align_vectors`. Input that defines no fit (inf/NaN, a
+    negative weight, no positive weight, N = 0) gives NaN, and so do data that do not
+    constrain the rotation at all, $H = 0$ (every `src` or every `dst` point of positive
+    weight zero, e.g. `kabsch([[1, 2, 3]], [[0, 0, 0]])`; with `with_translation=True`
+    also a single point, or all points at their centroid), where every rotation fits
+    equally well. Differentiable, also where singular values repeat; at degenerate input
+    the derivative is a pseudo-inverse (finite).
     """
     # Kabsch 1976 / Arun et al. 1987 / Umeyama 1991: argmax_R tr(Rᵀ H) over SO(3) is
     # U diag(1, 1, d) Vᵀ with d = det(U Vᵀ). Without the last-axis flip the maximiser over
@@ -126,7 +147,11 @@ def horn_matrix(src, dst, w):
 @functools.partial(jax.jit, static_argnames=("batch", "with_translation"))
 def _horn_jit(src, dst, w, batch, with_translation):
     ok, src, dst, w, _, _ = _prepared(*broadcast_problems(src, dst, w, batch))
-    wsafe, _, _, src_c, dst_c, _ = weighted_moments(src, dst, w, with_translation)
+    wsafe, _, _, src_c, dst_c, h = weighted_moments(src, dst, w, with_translation)
+    ok = ok & constrains_rotation(h)
+    if src.shape[-2] == 1 and not with_translation:
+        q = quat_canonicalize(_single_pair_arc(ok, src, dst))  # as kabsch
+        return jnp.where(ok[..., None], q, jnp.nan)
     n = horn_matrix(src_c, dst_c, w / wsafe[..., None])
 
     def rotation(n):  # as a row, (..., 1, 4), to share the condition of n, (..., 4, 4)
@@ -173,23 +198,28 @@ def horn(
     Canonical unit quaternions `[w, x, y, z]` of shape `(..., 4)` with
     `dst ≈ quat_rotate(q, src)`, in the dtype of the input. For degenerate input (see
     `fit_is_degenerate`) the top eigenvalue is repeated and some unit quaternion from its
-    eigenspace is returned (a minimiser, not unique). Input that defines no fit (inf/NaN,
-    a negative weight, no positive weight, N = 0) gives NaN. Differentiable; at a repeated
+    eigenspace is returned (a minimiser, not unique); for a single pair (N = 1, without
+    translation) the shortest rotation, as `kabsch`. Input that defines no fit (inf/NaN,
+    a negative weight, no positive weight, N = 0) gives NaN, and so do data that do not
+    constrain the rotation at all ($H = 0$, as `kabsch`). Differentiable; at a repeated
     top eigenvalue the derivative is a pseudo-inverse (finite).
     """
     return _call_fit("horn", _horn_jit, src, dst, weights, with_translation=with_translation)
 
 
 def umeyama_core(src, dst, w, with_translation: bool, with_scale: bool):
-    """(R, t, s) of the closed-form fit of broadcast, sanitised problems (Umeyama 1991)."""
+    """(R, t, s, H) of the closed-form fit of broadcast, sanitised problems (Umeyama 1991)."""
     wsafe, mu_src, mu_dst, src_c, _, h = weighted_moments(src, dst, w, with_translation)
-    r = polar_rotation(h)
+    if src.shape[-2] == 1 and not with_translation:
+        r = quat_to_matrix(_single_pair_arc(constrains_rotation(h), src, dst))  # as kabsch
+    else:
+        r = polar_rotation(h)
     if with_scale:
         s = similarity_scale(r, h, src_c, w / wsafe[..., None])
     else:
         s = jnp.ones(r.shape[:-2], r.dtype)
     t = mu_dst - s[..., None] * jnp.einsum("...ij,...j->...i", r, mu_src)
-    return r, t, s
+    return r, t, s, h
 
 
 @functools.partial(jax.jit, static_argnames=("batch", "with_translation", "with_scale"))
@@ -201,7 +231,8 @@ def _umeyama_jit(src, dst, w, batch, with_translation, with_scale):
         src = times_pow2(src, (e_src - e)[..., None, None])
         dst = times_pow2(dst, (e_dst - e)[..., None, None])
         e_src = e_dst = e
-    r, t, s = umeyama_core(src, dst, w, with_translation, with_scale)
+    r, t, s, h = umeyama_core(src, dst, w, with_translation, with_scale)
+    ok = ok & constrains_rotation(h)
     if with_scale:
         # dst = s R src + t  <=>  dst' = s 2^(e_src - e_dst) R src' + t 2^-e_dst
         s = times_pow2(s, e_dst - e_src)
@@ -249,10 +280,12 @@ def umeyama(
     A tuple `(R, t, s)` of shapes `(..., 3, 3)`, `(..., 3)`, `(...)` with
     `dst ≈ s * R @ src + t`, in the dtype of the input (always all three, with `t = 0`
     and `s = 1` where the option is off). For degenerate input (see `fit_is_degenerate`)
-    `R` is one of many minimisers (a proper rotation); with `with_scale=True`, if all
-    `src` points coincide (with the centroid, or with the origin without translation) the
-    scale is undefined and `s` (and so `t`) is NaN. Input that defines no fit (inf/NaN, a
-    negative weight, no positive weight, N = 0) gives NaN in all three.
+    `R` is one of many minimisers (a proper rotation; for a single pair without
+    translation the shortest rotation, as `kabsch`). Input that defines no fit (inf/NaN,
+    a negative weight, no positive weight, N = 0) gives NaN in all three, and so do data
+    that do not constrain the rotation at all ($H = 0$, as `kabsch`): among them all
+    `src` points coinciding (with the centroid, or with the origin without translation),
+    where the scale is undefined too.
     """
     return _call_fit(
         "umeyama",

@@ -19,20 +19,21 @@ def join_batch(batch: tuple, other: tuple, message: str) -> tuple:
         raise ValueError(message) from None
 
 
-def check_points(fn: str, src, dst, weights):
+def check_points(fn: str, src, dst, weights, *, names: tuple[str, str] = ("src", "dst")):
     """Validate `(..., N, 3)` point sets and `(..., N)` weights and promote them to one
     float dtype. Returns `(src, dst, weights or None, batch)`; raises `ValueError` at
-    trace time."""
-    src = as_float(src, "src", fn=fn)
-    dst = as_float(dst, "dst", fn=fn)
-    for name, x in (("src", src), ("dst", dst)):
+    trace time, naming the point sets by `names`."""
+    ns, nd = names
+    src = as_float(src, ns, fn=fn)
+    dst = as_float(dst, nd, fn=fn)
+    for name, x in ((ns, src), (nd, dst)):
         if x.ndim < 2 or x.shape[-1] != 3:
             raise ValueError(
                 f"{fn}: argument `{name}` must have shape (..., N, 3), got {_fmt_shape(x.shape)}"
             )
     mismatch = (
-        f"{fn}: arguments `src` and `dst` must have matching shapes (..., N, 3), got "
-        f"src {_fmt_shape(src.shape)} and dst {_fmt_shape(dst.shape)}"
+        f"{fn}: arguments `{ns}` and `{nd}` must have matching shapes (..., N, 3), got "
+        f"{ns} {_fmt_shape(src.shape)} and {nd} {_fmt_shape(dst.shape)}"
     )
     if src.shape[-2] != dst.shape[-2]:
         raise ValueError(mismatch)
@@ -44,7 +45,7 @@ def check_points(fn: str, src, dst, weights):
     w = as_float(weights, "weights", fn=fn)
     bad_weights = (
         f"{fn}: argument `weights` must have shape (..., N) = (..., {n}) matching "
-        f"src {_fmt_shape(src.shape)} and dst {_fmt_shape(dst.shape)}, got "
+        f"{ns} {_fmt_shape(src.shape)} and {nd} {_fmt_shape(dst.shape)}, got "
         f"weights {_fmt_shape(w.shape)}"
     )
     if w.ndim < 1 or w.shape[-1] != n:

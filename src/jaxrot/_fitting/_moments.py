@@ -30,6 +30,14 @@ def weighted_moments(src, dst, w, with_translation: bool):
     return wsafe, mu_src, mu_dst, src_c, dst_c, h
 
 
+def constrains_rotation(h):
+    """Whether the data say anything about the rotation: H != 0. Where H = 0 (every
+    `src` or every `dst` point of positive weight is zero, or at its centroid with a
+    translation, or the products cancel exactly) the cost is the same for every rotation,
+    and the closed forms return NaN rather than an arbitrary one."""
+    return jnp.any(h != 0, axis=(-2, -1))
+
+
 def weighted_rms(wn, x):
     """sqrt(sum_i wn_i |x_i|^2) for normalised weights wn."""
     return jnp.sqrt(jnp.sum(jnp.sum(wn[..., None] * x * x, axis=-1), axis=-1))
