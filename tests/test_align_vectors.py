@@ -32,7 +32,9 @@ def same_rotation(q1, q2):
 
 
 def rotate(q, v):
-    return np.asarray(jaxrot.quat_rotate(jnp.asarray(q)[..., None, :], jnp.asarray(v)))
+    """R(q) v for q (..., 4) and v (..., 3) or (..., N, 3)."""
+    q, v = jnp.asarray(q), jnp.asarray(v)
+    return np.asarray(jaxrot.quat_rotate(q[..., None, :] if v.ndim > q.ndim else q, v))
 
 
 @fast_jit
@@ -56,7 +58,7 @@ def weighted_problems(seed, k=48):
     a[noisy] += 0.3 * rng.normal(size=a[noisy].shape)
     w = rng.uniform(0.1, 2.0, size=(k, N))
     w[::5, 1] = 0.0
-    w[32:, np.arange(k - 32) % N] = np.inf
+    w[np.arange(32, k), np.arange(k - 32) % N] = np.inf
     return a, b, w, rot
 
 
@@ -68,8 +70,11 @@ def test_weighted_problems_match_scipy():
         inf = np.isinf(w[i]).any()
         want = scipy_align(a[i], b[i], w[i], sensitivity=not inf)
         assert same_rotation(q[i], want[0]) >= 1 - 1e-13, i
-        # SciPy's rssd is sqrt(sum w (|a|^2 + |b|^2) - 2 sum s), which cancels
-        np.testing.assert_allclose(rssd[i], want[1], rtol=1e-9, atol=1e-7, err_msg=str(i))
+        # SciPy's rssd^2 is sum w (|a|^2 + |b|^2) - 2 sum s, which cancels: compared
+        # relative to that sum
+        fin = np.where(np.isinf(w[i]), 0.0, w[i])
+        scale = np.sum(fin * np.sum(a[i] ** 2 + b[i] ** 2, -1))
+        assert abs(rssd[i] ** 2 - want[1] ** 2) <= 1e-13 * scale, i
         if inf:  # traced weights holding inf: NaN (SciPy raises)
             assert np.all(np.isnan(sens[i]))
             j = np.argmax(np.isinf(w[i]))  # the primary pair is aligned exactly
@@ -83,7 +88,8 @@ def test_weighted_problems_match_scipy():
     # rssd as defined: sqrt(sum_i w_i |a_i - R b_i|^2), the infinite-weight pair left out
     fin = np.where(np.isinf(w), 0.0, w)
     d = a - rotate(q, b)
-    np.testing.assert_allclose(rssd, np.sqrt(np.sum(fin * np.sum(d * d, -1), -1)), rtol=1e-12)
+    want_rssd = np.sqrt(np.sum(fin * np.sum(d * d, -1), -1))
+    np.testing.assert_allclose(rssd, want_rssd, rtol=1e-12, atol=1e-14)
     # noise-free Kabsch problems give the rotation, with rssd 0 to rounding
     exact = np.arange(32) % 4 == 0
     want_q = np.roll(rot.as_quat()[:32][exact], 1, axis=-1)

@@ -60,7 +60,7 @@ def _shortest_arc(u, v):
     n2 = _dot(q, q)[..., None]
     arc = guarded(n2 > 0, lambda q: q / jnp.sqrt(_dot(q, q)[..., None]), q, 0.0)
     i = jnp.argmin(jnp.abs(vh), axis=-1)
-    e_i = (jnp.arange(3) == i[..., None]).astype(vh.dtype)
+    e_i = (jnp.broadcast_to(jnp.arange(3), vh.shape) == i[..., None]).astype(vh.dtype)
     axis = _direction(_cross(e_i, vh))  # |e_i x v̂| >= sqrt(2/3)
     half_turn = jnp.concatenate([jnp.zeros_like(axis[..., :1]), axis], axis=-1)
     return jnp.where(n2 > 0, arc, half_turn)
@@ -113,12 +113,12 @@ def _align_jit(a, b, w, batch, sensitivity):
     # phi = atan2(sum_i w_i (c_i x a_i) . a_pri, sum_i w_i (c_i . a_i - (c_i . a_pri)
     # (a_i . a_pri))), c_i = R_pri b_i.
     if n > 1:
-        sel = jnp.arange(n) == jnp.argmax(inf_w, axis=-1)[..., None]
+        sel = jnp.broadcast_to(jnp.arange(n), w.shape) == jnp.argmax(inf_w, axis=-1)[..., None]
     else:
         sel = jnp.ones(batch + (1,), bool)
     a_p, b_p = _pick_row(sel, a_u), _pick_row(sel, b_u)
     f_ok = ok & fixed & jnp.any(a_p != 0, axis=-1) & jnp.any(b_p != 0, axis=-1)
-    e_z = jnp.asarray([0.0, 0.0, 1.0], dt)
+    e_z = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], dt), batch + (3,))
     a_p = jnp.where(f_ok[..., None], a_p, e_z)
     b_p = jnp.where(f_ok[..., None], b_p, e_z)
     q_f = _shortest_arc(b_p, a_p)

@@ -47,7 +47,7 @@ def _prepared(src, dst, w):
 def _single_pair_arc(ok, src, dst):
     """The shortest arc taking the one `src` point onto the one `dst` point (N = 1), a
     unit quaternion; finite (for safe derivatives) where the problem is not `ok`."""
-    e_z = jnp.asarray([0.0, 0.0, 1.0], src.dtype)
+    e_z = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], src.dtype), src.shape[:-2] + (3,))
     return _shortest_arc(
         jnp.where(ok[..., None], src[..., 0, :], e_z), jnp.where(ok[..., None], dst[..., 0, :], e_z)
     )
