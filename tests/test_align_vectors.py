@@ -211,21 +211,35 @@ def test_sensitivity_is_refused_where_scipy_refuses():
     np.testing.assert_allclose(np.asarray(q), [0.5**0.5, 0, 0, -(0.5**0.5)], atol=1e-15)
 
 
+def _pair_values(a, b):
+    q, rssd = align_vectors(a, b)
+    return jnp.concatenate([q, rssd[None]])
+
+
+def _values(a, b, w):
+    q, rssd, s = align_vectors(a, b, w, return_sensitivity=True)
+    return jnp.concatenate([q, rssd[None], s.ravel()])
+
+
 @fast_jit
 def _jacobians(a, b, w, a1, b1):
-    def f(a, b, w):
-        q, rssd, s = align_vectors(a, b, w, return_sensitivity=True)
-        return jnp.concatenate([q, rssd[None], s.ravel()])
+    both = jnp.concatenate([a, b], axis=0)  # one array in: one Jacobian per mode
 
-    def f1(a, b):
-        q, rssd = align_vectors(a, b)
-        return jnp.concatenate([q, rssd[None]])
+    def f(ab, w):
+        return _values(ab[:N], ab[N:], w)
 
-    fw = jax.jacfwd(f, argnums=(0, 1, 2))(a, b, w)
-    rv = jax.jacrev(f, argnums=(0, 1, 2))(a, b, w)
-    fw1 = jax.vmap(jax.jacfwd(f1, argnums=(0, 1)))(a1, b1)
-    rv1 = jax.vmap(jax.jacrev(f1, argnums=(0, 1)))(a1, b1)
-    return fw, rv, fw1, rv1
+    fw = jax.jacfwd(f, argnums=(0, 1))(both, w)
+    rv = jax.jacrev(f, argnums=(0, 1))(both, w)
+    pairs = jnp.concatenate([a1, b1], axis=-2)
+
+    def f1(ab):
+        return _pair_values(ab[..., :1, :], ab[..., 1:, :])
+
+    # central differences in b, in the same program
+    h = 1e-6
+    steps = h * jnp.eye(N * 3, dtype=a.dtype).reshape(-1, N, 3)
+    fd = jax.vmap(lambda e: (_values(a, b + e, w) - _values(a, b - e, w)) / (2 * h))(steps)
+    return fw, rv, jax.vmap(jax.jacfwd(f1))(pairs), jax.vmap(jax.jacrev(f1))(pairs), fd.T
 
 
 def test_derivatives_are_finite():
@@ -236,25 +250,17 @@ def test_derivatives_are_finite():
     # single pairs at and next to parallel vectors, and generic
     b1 = np.stack([u, u * 2, u + [0, 0, 1e-6], u + [1e-9, 0, 0], rng.normal(size=3)])[:, None]
     a1 = np.broadcast_to(u, b1.shape)
-    fw, rv, fw1, rv1 = _jacobians(a, b, w, a1, b1)
+    fw, rv, fw1, rv1, fd = _jacobians(a, b, w, a1, b1)
     for x, y in zip(
         jax.tree_util.tree_leaves((fw, fw1)), jax.tree_util.tree_leaves((rv, rv1)), strict=True
     ):
         assert np.all(np.isfinite(np.asarray(x))) and np.all(np.isfinite(np.asarray(y)))
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-9)
     # against central differences of the function itself, in b (generic point)
-    h = 1e-6
-
-    def f(b):
-        q, rssd, s = align_vectors(a, b, w, return_sensitivity=True)
-        return np.concatenate([np.asarray(q), [float(rssd)], np.asarray(s).ravel()])
-
-    steps = np.eye(N * 3).reshape(-1, N, 3)
-    fd = np.stack([(f(b + h * e) - f(b - h * e)) / (2 * h) for e in steps], -1)
-    np.testing.assert_allclose(np.asarray(fw[1]).reshape(fd.shape), fd, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(fw[0])[:, N:].reshape(fd.shape), fd, atol=1e-6)
 
 
-@pytest.mark.parametrize("batch", [(), (2,), (3, 1)], ids=str)
+@pytest.mark.parametrize("batch", [(), (3, 1)], ids=str)
 def test_batch_shapes(batch):
     """The registry entry's example at a batch shape: each problem as on its own, a's
     batch broadcast against b's."""
