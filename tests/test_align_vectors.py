@@ -133,6 +133,12 @@ def test_single_pair_is_the_shortest_rotation():
     angle = 2 * np.arctan2(np.linalg.norm(q[:, 1:], axis=-1), np.abs(q[:, 0]))
     np.testing.assert_allclose(angle, np.arccos(np.clip(np.sum(au * bu, -1), -1, 1)), atol=2e-8)
     assert abs(np.degrees(angle[0]) - 90.0) <= 1e-12
+    # docs/fitting.md: kabsch([[0, 0, 1]], [[1, 0, 0]]) is the 90 degree turn about y
+    np.testing.assert_allclose(
+        np.asarray(jaxrot.kabsch([[0.0, 0, 1]], [[1.0, 0, 0]])),
+        np.asarray(jaxrot.ry(np.pi / 2)),
+        atol=1e-15,
+    )
     for i in range(len(pairs)):
         want = scipy_align(a[i], b[i], w[i])
         tol = 1e-7 if i == 6 else 1e-14  # conditioning next to antiparallel: eps / |a^ + b^|
@@ -213,7 +219,7 @@ def test_sensitivity_is_refused_where_scipy_refuses():
 
 def _pair_values(a, b):
     q, rssd = align_vectors(a, b)
-    return jnp.concatenate([q, rssd[None]])
+    return jnp.concatenate([q, rssd[None], jaxrot.kabsch(b, a).ravel()])  # kabsch: one pair
 
 
 def _values(a, b, w):

@@ -10,7 +10,8 @@ input dtype; each problem is rescaled by exact powers of two before it is solved
 results do not depend on the magnitude of the coordinates or the weights.
 
 Files: `_inputs` (checks, broadcasting, validity), `_scaling` (powers of two),
-`_moments` (centroids, cross-covariance, Umeyama's scale), `_degeneracy`
+`_moments` (centroids, cross-covariance, Umeyama's scale, whether H constrains the
+rotation), `_align` (`align_vectors`, the shortest arc), `_degeneracy`
 (`fit_is_degenerate`), `_closed_form` (`kabsch`, `horn`, `umeyama`), `_losses` (robust
 losses, IRLS weights, default loss scale), `_status` (`FitStatus`, `FitResult`),
 `_linear_solve` (the dense QR lineax solver), `_solve` (`fit_rotation`).
