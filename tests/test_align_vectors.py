@@ -253,8 +253,9 @@ def test_derivatives_are_finite():
     a, b = rng.normal(size=(N, 3)), rng.normal(size=(N, 3))
     w = rng.uniform(0.5, 2.0, size=N)
     u = np.array([1.0, 2.0, 3.0])
-    # single pairs at and next to parallel vectors, and generic
-    b1 = np.stack([u, u * 2, u + [0, 0, 1e-6], u + [1e-9, 0, 0], rng.normal(size=3)])[:, None]
+    # single pairs at and next to parallel vectors, exactly opposite ones, and generic
+    b1 = np.stack([u, u * 2, u + [0, 0, 1e-6], u + [1e-9, 0, 0], -u, rng.normal(size=3)])
+    b1 = b1[:, None]
     a1 = np.broadcast_to(u, b1.shape)
     fw, rv, fw1, rv1, fd = _jacobians(a, b, w, a1, b1)
     for x, y in zip(

@@ -246,9 +246,8 @@ def align_vectors(
     whatever its weight), a zero-length vector in a single pair or in the primary pair,
     and data that do not constrain the rotation at all ($B = 0$, e.g. every `a` or every
     `b` of positive weight of zero length). A zero-length vector among others only adds
-    its $w_i |a_i|^2$ to the rssd, as in SciPy. Differentiable (finite derivatives also
-    at parallel vectors; next to opposite vectors the rotation axis, and so the
-    derivative, grows as 1/|â + b̂|).
+    its $w_i |a_i|^2$ to the rssd, as in SciPy. Differentiable, with finite derivatives
+    also for a single pair of parallel or exactly opposite vectors.
     """
     fn = "align_vectors"
     flag = check_flag(fn, "return_sensitivity", return_sensitivity)
