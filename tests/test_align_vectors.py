@@ -212,6 +212,13 @@ def test_sensitivity_is_refused_where_scipy_refuses():
     np.testing.assert_allclose(np.asarray(s), [[0.2, 0, 0], [0, 1.5, 1], [0, 1, 1]], atol=1e-12)
     np.testing.assert_allclose(float(rssd), 0.141421356237308, rtol=1e-12)
     np.testing.assert_allclose(np.asarray(q), [0.5, 0.5, 0.5, 0.5], atol=1e-15)
+    # an infinite weight whose other pairs carry no information (parallel to the primary
+    # axis): phi = 0, the shortest rotation of the primary pair (as SciPy)
+    a2, b2 = [[1.0, 0, 0], [2.0, 0, 0]], [[0, 1.0, 0], [0, 3.0, 0]]
+    q, rssd = align_vectors(a2, b2, [np.inf, 1.0])
+    np.testing.assert_allclose(np.asarray(q), np.asarray(align_vectors(a2[0], b2[0])[0]))
+    assert same_rotation(q, scipy_align(a2, b2, [np.inf, 1.0])[0]) >= 1 - 1e-15
+    np.testing.assert_allclose(float(rssd), 1.0)
     # a single vector of shape (3,), as in SciPy: 90 degrees about -z
     q, _ = align_vectors([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
     np.testing.assert_allclose(np.asarray(q), [0.5**0.5, 0, 0, -(0.5**0.5)], atol=1e-15)
