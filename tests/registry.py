@@ -309,7 +309,7 @@ REGISTRY = {e.name: e for e in ENTRIES}
 assert len(REGISTRY) == len(ENTRIES), "one entry per function"
 
 #: Public names that are classes, not functions: results, not part of the registry.
-CLASSES = ("ConventionMatch", "EulerIdentification", "FitResult", "FitStatus")
+CLASSES = ("ConventionMatch", "EulerIdentification", "FitResult", "FitStatus", "Rotation")
 
 
 def sample(kind: str, shape=(), seed=0):

@@ -18,7 +18,8 @@ def test_registry_covers_every_public_function():
     public = {name: getattr(jaxrot, name) for name in jaxrot.__all__}
     classes = {name for name, obj in public.items() if isinstance(obj, type)}
     functions = {name for name, obj in public.items() if callable(obj)} - classes
-    # The classes are results (FitResult, EulerIdentification, ConventionMatch).
+    # The classes: results (FitResult, EulerIdentification, ConventionMatch, FitStatus)
+    # and objects (Rotation, tested in its own file, test_rotation_object.py).
     assert classes == set(registry.CLASSES)
     assert set(registry.REGISTRY) == functions
     assert set(public) == functions | classes, "public names that are neither"

@@ -25,6 +25,7 @@ SECTIONS = {
     "jaxrot._fitting._solve": "Fitting rotations to points",
     "jaxrot._fitting._status": "Fitting rotations to points",
     "jaxrot._fitting._degeneracy": "Fitting rotations to points",
+    "jaxrot._objects._rotation": "Rotation objects",
     "jaxrot._tools._detective": "Convention detective",
     "jaxrot._tools._interop": "Interop (SciPy, jaxlie)",
 }

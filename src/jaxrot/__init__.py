@@ -19,6 +19,7 @@ from ._fitting._closed_form import horn, kabsch, umeyama
 from ._fitting._degeneracy import fit_is_degenerate
 from ._fitting._solve import fit_rotation
 from ._fitting._status import FitResult, FitStatus
+from ._objects._rotation import Rotation
 from ._representations._axis_angle import (
     axis_angle_to_matrix,
     axis_angle_to_quat,
@@ -85,6 +86,7 @@ __all__ = [
     "EulerIdentification",
     "FitResult",
     "FitStatus",
+    "Rotation",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
     "dyadic",

@@ -1,0 +1,6 @@
+"""Objects: immutable pytrees that hold arrays and call the function layer (no numerics
+of their own).
+
+Files: `_rotation` (`Rotation`, SciPy's `scipy.spatial.transform.Rotation` interface on
+jaxrot's functions).
+"""

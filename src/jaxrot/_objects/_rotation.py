@@ -1,0 +1,679 @@
+"""`Rotation`: SciPy's `scipy.spatial.transform.Rotation` interface as an immutable,
+differentiable JAX pytree on jaxrot's functions."""
+
+from __future__ import annotations
+
+import numbers
+import types
+import warnings
+from collections.abc import Iterable, Iterator
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from .._numerics._checks import (
+    Flag,
+    RealArrayLike,
+    check_broadcast,
+    check_flag,
+    check_tolerance,
+    common_float,
+    float_input,
+    radians_input,
+)
+from .._representations._axis_angle import quat_to_rotvec, rotvec_to_quat
+from .._representations._euler import (
+    euler_is_gimbal_locked,
+    euler_to_quat,
+    parse_seq,
+    quat_to_euler,
+)
+from .._representations._linalg import project_to_rotation
+from .._representations._quaternion import (
+    matrix_to_quat,
+    quat_canonicalize,
+    quat_conjugate,
+    quat_distance,
+    quat_from_xyzw,
+    quat_identity,
+    quat_mean,
+    quat_multiply,
+    quat_norm,
+    quat_normalize,
+    quat_random,
+    quat_rotate,
+    quat_to_matrix,
+    quat_to_xyzw,
+)
+
+# SciPy's thresholds: the default angular tolerance of approx_equal, and the distance to
+# gimbal lock (radians) at which as_euler warns.
+_APPROX_EQUAL_ATOL = 1e-8
+_GIMBAL_WARN_ATOL = 1e-7
+
+
+def _concrete(*xs) -> bool:
+    """Whether all values are concrete (none is a tracer): only then can a bad value
+    raise, as in SciPy; under tracing it gives NaN instead."""
+    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(xs))
+
+
+def _shape_arg(fn: str, num, shape) -> tuple[int, ...]:
+    """The batch shape of `identity`/`random`: `num` (None: a single rotation) or `shape`."""
+    if num is not None and shape is not None:
+        raise ValueError(f"{fn}: only one of `num` or `shape` can be specified.")
+    if shape is not None:
+        if isinstance(shape, numbers.Integral):
+            return (int(shape),)
+        if not isinstance(shape, tuple) or not all(isinstance(s, numbers.Integral) for s in shape):
+            raise ValueError(f"{fn}: `shape` must be an int or a tuple of ints, got {shape!r}")
+        return tuple(int(s) for s in shape)
+    return () if num is None else (int(num),)
+
+
+def _is_jax_key(rng) -> bool:
+    if not isinstance(rng, jax.Array):
+        return False
+    return jnp.issubdtype(rng.dtype, jax.dtypes.prng_key) or (
+        rng.dtype == jnp.uint32 and rng.shape == (2,)
+    )
+
+
+def _padded_seq(seq: str) -> tuple[str, int]:
+    """A 1- or 2-axis sequence padded to 3 axes (its angles padded with 0): the added
+    elementary rotations are the identity, so the rotation is the same."""
+    letters = "XYZ" if seq.isupper() else "xyz"
+    out = seq
+    while len(out) < 3:
+        out += next(c for c in letters if c not in out)
+    return out, 3 - len(seq)
+
+
+def _check_euler_seq(fn: str, seq) -> str:
+    ok = (
+        isinstance(seq, str)
+        and 1 <= len(seq) <= 3
+        and (set(seq) <= set("xyz") or set(seq) <= set("XYZ"))
+        and all(a != b for a, b in zip(seq, seq[1:], strict=False))
+    )
+    if not ok:
+        raise ValueError(
+            f"{fn}: argument `seq` must be 1 to 3 axes from 'xyz' (extrinsic) or 'XYZ' "
+            f"(intrinsic), consecutive axes different, got {seq!r}"
+        )
+    return seq
+
+
+def _index(indexer):
+    """SciPy's `quat[indexer, ...]` as a JAX index: lists and tuples are index arrays."""
+    if isinstance(indexer, (list, tuple)):
+        indexer = np.asarray(indexer)
+        # `[]` is an empty index list (NumPy reads it as float).
+        return indexer.astype(int) if indexer.size == 0 else indexer
+    return indexer
+
+
+class Rotation(eqx.Module):
+    r"""Rotations in 3 dimensions: SciPy's `scipy.spatial.transform.Rotation` (1.17) on
+    jaxrot, as an immutable pytree that works under `jit`, `vmap` and `grad`.
+
+    The one field, `wxyz`, holds canonical unit quaternions, scalar first,
+    shape `(*shape, 4)`: `r.wxyz == quat_canonicalize(r.wxyz)` and
+    `quat_to_matrix(r.wxyz) == r.as_matrix()`. The names, argument orders, defaults and
+    conventions are SciPy's: `as_quat()` and `from_quat()` are **scalar last** unless
+    `scalar_first=True`, so `Rotation.from_quat(q, scalar_first=True).as_quat(scalar_first=True)
+    == quat_canonicalize(q / |q|)`; `apply` is active (`r.apply(v) == r.as_matrix() @ v`);
+    `p * q` is "`q` first, then `p`" (`(p * q).as_matrix() == p.as_matrix() @ q.as_matrix()`,
+    jaxrot's `quat_multiply(p, q)`); Euler letters as SciPy's and jaxrot's.
+
+    **Single or stacked.** A rotation built from one quaternion (`wxyz` of shape `(4,)`)
+    is *single*: `len()`, indexing and iteration raise `TypeError`, as in SciPy. Under
+    `vmap` the rotation inside the mapped function is the single element. Otherwise
+    `r.shape` is the batch shape (any number of axes, as SciPy 1.17's ND rotations),
+    `len(r) == r.shape[0]`, and `r[i]`, `r[i] = p` and `for p in r` index the first axis.
+
+    **Bad values.** Where SciPy raises a `ValueError` on a value (a zero quaternion in
+    `from_quat`, a matrix with $\det \le 0$ in `from_matrix`, a negative weight in
+    `mean`), `Rotation` raises the same error class when the input is concrete, and gives
+    NaN when it is traced (under `jit`, `vmap`, `grad`), following jaxrot's rule. Wrong
+    shapes raise `ValueError` at trace time, naming the method, the argument, the
+    expected and the received shape.
+
+    **Deliberate differences from SciPy.** jaxrot stores the canonical quaternion
+    ($w \ge 0$), so `as_quat(canonical=False)` returns it too (SciPy returns the sign it
+    was given); both are the same rotation. Floats keep their dtype (float32 stays
+    float32; SciPy computes in float64). `approx_equal` and `magnitude` of single
+    rotations return 0-d arrays. `Rotation(quat)` normalises and canonicalises like
+    `from_quat`; `copy` has no effect (JAX arrays are immutable). `r[i] = p` rebinds
+    `r.wxyz` to `r.wxyz.at[i].set(p.wxyz)`: no array is mutated, and other references to
+    the old array keep it. Not here yet: `from_mrp`/`as_mrp`,
+    `from_davenport`/`as_davenport`, `create_group`, `reduce`, `align_vectors`.
+    """
+
+    wxyz: Float[Array, "*batch 4"]
+    """Canonical unit quaternions `(w, x, y, z)`, scalar first, $w \\ge 0$."""
+
+    def __init__(
+        self,
+        quat: RealArrayLike,
+        normalize: Flag = True,
+        copy: Flag = True,
+        scalar_first: Flag = False,
+    ):
+        fn = "Rotation"
+        normalize = check_flag(fn, "normalize", normalize)
+        check_flag(fn, "copy", copy)
+        scalar_first = check_flag(fn, "scalar_first", scalar_first)
+        q = float_input(fn, "quat", quat, (4,))
+        if not scalar_first:
+            q = quat_from_xyzw(q)
+        if normalize:
+            if _concrete(q) and np.any(np.asarray(quat_norm(q)) == 0):
+                raise ValueError(f"{fn}: found zero norm quaternions in `quat`.")
+            q = quat_normalize(q)
+        self.wxyz = quat_canonicalize(q)
+
+    @classmethod
+    def _new(cls, wxyz) -> Rotation:
+        """A rotation of quaternions already canonical and unit (no checks)."""
+        r = object.__new__(cls)
+        object.__setattr__(r, "wxyz", wxyz)
+        return r
+
+    # ----------------------------------------------------------------------------------
+    # Constructors
+    # ----------------------------------------------------------------------------------
+
+    @classmethod
+    def from_quat(cls, quat: RealArrayLike, *, scalar_first: Flag = False) -> Rotation:
+        r"""Initialise from quaternions, normalised: scalar last `(x, y, z, w)` by default,
+        as SciPy, or scalar first with `scalar_first=True`.
+
+        `Rotation.from_quat(q, scalar_first=True).wxyz == quat_canonicalize(q / |q|)`.
+
+        **Arguments:**
+
+        - `quat`: quaternions, shape `(..., 4)`; a zero quaternion raises `ValueError`
+          (concrete input) or gives NaN (traced).
+        - `scalar_first`: whether `quat` is `(w, x, y, z)`.
+
+        **Returns:**
+
+        A `Rotation` of shape `quat.shape[:-1]` (single for shape `(4,)`).
+        """
+        fn = "Rotation.from_quat"
+        scalar_first = check_flag(fn, "scalar_first", scalar_first)
+        q = float_input(fn, "quat", quat, (4,))
+        if not scalar_first:
+            q = quat_from_xyzw(q)
+        if _concrete(q) and np.any(np.asarray(quat_norm(q)) == 0):
+            raise ValueError(f"{fn}: found zero norm quaternions in `quat`.")
+        return cls._new(quat_canonicalize(quat_normalize(q)))
+
+    @classmethod
+    def from_matrix(cls, matrix: RealArrayLike, *, assume_valid: Flag = False) -> Rotation:
+        r"""Initialise from rotation matrices; a matrix that is not orthogonal is replaced
+        by the nearest rotation (Frobenius norm), as in SciPy.
+
+        `Rotation.from_matrix(M).as_matrix() == project_to_rotation(M)` for
+        $\det M > 0$; `== M` for $M \in SO(3)$.
+
+        **Arguments:**
+
+        - `matrix`: matrices, shape `(..., 3, 3)`. $\det \le 0$ (a reflection, a singular
+          matrix) raises `ValueError` (concrete input) or gives NaN (traced).
+        - `assume_valid`: skip the projection and the determinant check (only for exact
+          rotation matrices, as in SciPy).
+
+        **Returns:**
+
+        A `Rotation` of shape `matrix.shape[:-2]`.
+        """
+        fn = "Rotation.from_matrix"
+        assume_valid = check_flag(fn, "assume_valid", assume_valid)
+        M = float_input(fn, "matrix", matrix, (3, 3))
+        if assume_valid:
+            return cls._new(matrix_to_quat(M))
+        det = jnp.linalg.det(M)
+        if _concrete(M) and np.any(np.asarray(det) <= 0):
+            ind = int(np.flatnonzero(np.asarray(det) <= 0)[0])
+            raise ValueError(
+                f"{fn}: Non-positive determinant (left-handed or null coordinate frame) in "
+                f"rotation matrix {ind}."
+            )
+        q = matrix_to_quat(project_to_rotation(M))
+        return cls._new(jnp.where((det > 0)[..., None], q, jnp.nan))
+
+    @classmethod
+    def from_rotvec(cls, rotvec: RealArrayLike, degrees: Flag = False) -> Rotation:
+        r"""Initialise from rotation vectors $v = \theta u$ (axis $u$, angle $\theta$).
+
+        `Rotation.from_rotvec(v).wxyz == rotvec_to_quat(v)`.
+
+        **Arguments:**
+
+        - `rotvec`: rotation vectors, shape `(..., 3)`.
+        - `degrees`: whether $|v|$ is in degrees.
+
+        **Returns:**
+
+        A `Rotation` of shape `rotvec.shape[:-1]`.
+        """
+        fn = "Rotation.from_rotvec"
+        v = radians_input(fn, "rotvec", rotvec, (3,), degrees=degrees)
+        return cls._new(rotvec_to_quat(v))
+
+    @classmethod
+    def from_euler(cls, seq: str, angles: RealArrayLike, degrees: Flag = False) -> Rotation:
+        r"""Initialise from Euler angles about 1 to 3 axes, as SciPy: lowercase letters
+        extrinsic (fixed axes), uppercase intrinsic (rotating axes).
+
+        `Rotation.from_euler(seq, a).wxyz == euler_to_quat(a, seq)` for 3-letter `seq`;
+        `from_euler("xyz", [a, b, c]).as_matrix() == rz(c) @ ry(b) @ rx(a)`.
+
+        **Arguments:**
+
+        - `seq`: 1 to 3 axes from `"xyz"` or `"XYZ"`, consecutive axes different.
+        - `angles`: shape `(..., len(seq))`; for one axis a scalar is one rotation.
+        - `degrees`: whether the angles are in degrees.
+
+        **Returns:**
+
+        A `Rotation` of shape `angles.shape[:-1]` (after a scalar is read as `(1,)`).
+        """
+        fn = "Rotation.from_euler"
+        seq = _check_euler_seq(fn, seq)
+        a = radians_input(fn, "angles", angles, degrees=degrees)
+        if a.ndim == 0:
+            a = a[None]
+        if a.shape[-1] != len(seq):
+            raise ValueError(
+                f"{fn}: argument `angles` must have shape (..., {len(seq)}) for seq "
+                f"{seq!r}, got {tuple(a.shape)}"
+            )
+        seq3, pad = _padded_seq(seq)
+        if pad:
+            a = jnp.concatenate([a, jnp.zeros(a.shape[:-1] + (pad,), a.dtype)], -1)
+        return cls._new(euler_to_quat(a, seq3))
+
+    @classmethod
+    def identity(
+        cls, num: int | None = None, *, shape: int | tuple[int, ...] | None = None
+    ) -> Rotation:
+        r"""The identity rotation(s): `Rotation.identity().wxyz == [1, 0, 0, 0]`.
+
+        **Arguments:**
+
+        - `num`: the number of rotations; `None` (default) for a single rotation.
+        - `shape`: the batch shape instead of `num` (not both).
+
+        **Returns:**
+
+        A `Rotation` of shape `()` (single), `(num,)` or `shape`.
+        """
+        return cls._new(quat_identity(_shape_arg("Rotation.identity", num, shape)))
+
+    @classmethod
+    def random(
+        cls,
+        num: int | None = None,
+        rng=None,
+        *,
+        shape: int | tuple[int, ...] | None = None,
+    ) -> Rotation:
+        r"""Random rotations, uniform on SO(3) (Haar measure).
+
+        With a NumPy `rng` (a `numpy.random.Generator`, a seed, or `None` for fresh
+        entropy) the sample is SciPy's: `Rotation.random(n, rng=s)` is the rotation of
+        `scipy...Rotation.random(n, rng=s)` (a normal 4-vector per rotation, read scalar
+        last, normalised). With a JAX PRNG key it is `quat_random(key, shape)`, which works
+        under `jit` and `vmap`.
+
+        **Arguments:**
+
+        - `num`: the number of rotations; `None` (default) for a single rotation.
+        - `rng`: a `numpy.random.Generator`, a seed for `numpy.random.default_rng`, `None`,
+          or a JAX PRNG key.
+        - `shape`: the batch shape instead of `num` (not both).
+
+        **Returns:**
+
+        A `Rotation` of shape `()` (single), `(num,)` or `shape`.
+        """
+        batch = _shape_arg("Rotation.random", num, shape)
+        if _is_jax_key(rng):
+            return cls._new(quat_random(rng, batch))
+        sample = np.random.default_rng(rng).normal(size=batch + (4,))
+        return cls.from_quat(sample)
+
+    @classmethod
+    def concatenate(cls, rotations: Rotation | Iterable[Rotation]) -> Rotation:
+        r"""Concatenate rotations along the first axis (single rotations count as one).
+
+        `Rotation.concatenate([p, q]).wxyz == jnp.concatenate([p.wxyz, q.wxyz])` for
+        stacked `p`, `q`.
+
+        **Arguments:**
+
+        - `rotations`: a `Rotation` (returned as it is) or a sequence of them.
+
+        **Returns:**
+
+        A stacked `Rotation`.
+        """
+        if isinstance(rotations, Rotation):
+            return cls._new(rotations.wxyz)
+        rotations = list(rotations)
+        if not all(isinstance(r, Rotation) for r in rotations):
+            raise TypeError("Rotation.concatenate: input must contain Rotation objects only")
+        qs = common_float(*[jnp.atleast_2d(r.wxyz) for r in rotations])
+        return cls._new(jnp.concatenate(qs, axis=0))
+
+    # ----------------------------------------------------------------------------------
+    # Representations
+    # ----------------------------------------------------------------------------------
+
+    def as_quat(
+        self, canonical: Flag = False, *, scalar_first: Flag = False
+    ) -> Float[Array, "*batch 4"]:
+        r"""Represent as unit quaternions, scalar last `(x, y, z, w)` by default (SciPy).
+
+        `r.as_quat(scalar_first=True) == r.wxyz`, canonical ($w \ge 0$) whatever
+        `canonical` says (see the class notes).
+
+        **Arguments:**
+
+        - `canonical`: accepted for SciPy; the result is canonical either way.
+        - `scalar_first`: whether to return `(w, x, y, z)`.
+
+        **Returns:**
+
+        Shape `(*r.shape, 4)`.
+        """
+        check_flag("Rotation.as_quat", "canonical", canonical)
+        scalar_first = check_flag("Rotation.as_quat", "scalar_first", scalar_first)
+        return self.wxyz if scalar_first else quat_to_xyzw(self.wxyz)
+
+    def as_matrix(self) -> Float[Array, "*batch 3 3"]:
+        r"""Represent as rotation matrices: `r.as_matrix() == quat_to_matrix(r.wxyz)`.
+
+        **Returns:**
+
+        Shape `(*r.shape, 3, 3)`.
+        """
+        return quat_to_matrix(self.wxyz)
+
+    def as_rotvec(self, degrees: Flag = False) -> Float[Array, "*batch 3"]:
+        r"""Represent as rotation vectors, $|v| \in [0, \pi]$:
+        `r.as_rotvec() == quat_to_rotvec(r.wxyz)`.
+
+        **Arguments:**
+
+        - `degrees`: whether $|v|$ is in degrees.
+
+        **Returns:**
+
+        Shape `(*r.shape, 3)`.
+        """
+        degrees = check_flag("Rotation.as_rotvec", "degrees", degrees)
+        return quat_to_rotvec(self.wxyz, degrees=degrees)
+
+    def as_euler(
+        self, seq: str, degrees: Flag = False, *, suppress_warnings: Flag = False
+    ) -> Float[Array, "*batch 3"]:
+        r"""Represent as Euler angles in one of the 24 conventions:
+        `r.as_euler(seq) == quat_to_euler(r.wxyz, seq)`.
+
+        At gimbal lock the third angle is set to 0, as in SciPy; for concrete input a
+        `UserWarning` says so (within $10^{-7}$ rad of lock, SciPy's threshold), unless
+        `suppress_warnings`.
+
+        **Arguments:**
+
+        - `seq`: 3 axes, lowercase extrinsic or uppercase intrinsic.
+        - `degrees`: whether to return degrees.
+        - `suppress_warnings`: whether to skip the gimbal-lock warning.
+
+        **Returns:**
+
+        Shape `(*r.shape, 3)`, the angles in the order of the letters.
+        """
+        fn = "Rotation.as_euler"
+        parse_seq(fn, seq)
+        degrees = check_flag(fn, "degrees", degrees)
+        suppress = check_flag(fn, "suppress_warnings", suppress_warnings)
+        angles = quat_to_euler(self.wxyz, seq, degrees=degrees)
+        if not suppress and _concrete(angles):
+            locked = euler_is_gimbal_locked(angles, seq, atol=_GIMBAL_WARN_ATOL, degrees=degrees)
+            if np.any(np.asarray(locked)):
+                warnings.warn(
+                    "Gimbal lock detected. Setting third angle to zero since it is not "
+                    "possible to uniquely determine all angles.",
+                    stacklevel=2,
+                )
+        return angles
+
+    # ----------------------------------------------------------------------------------
+    # Operations
+    # ----------------------------------------------------------------------------------
+
+    def apply(self, vectors: RealArrayLike, inverse: Flag = False) -> Float[Array, "*batch 3"]:
+        r"""Rotate vectors: `r.apply(v) == r.as_matrix() @ v` (active), and
+        `r.apply(v, inverse=True) == r.as_matrix().T @ v`.
+
+        **Arguments:**
+
+        - `vectors`: shape `(..., 3)`; its batch broadcasts against `r.shape`.
+        - `inverse`: whether to apply the inverse rotation.
+
+        **Returns:**
+
+        Shape `(*broadcast(r.shape, vectors.shape[:-1]), 3)`.
+        """
+        fn = "Rotation.apply"
+        inverse = check_flag(fn, "inverse", inverse)
+        v = float_input(fn, "vectors", vectors, (3,))
+        check_broadcast(fn, ("rotation", "vectors"), self.shape, v.shape[:-1])
+        q = quat_conjugate(self.wxyz) if inverse else self.wxyz
+        return quat_rotate(q, v)
+
+    def __mul__(self, other: Rotation) -> Rotation | types.NotImplementedType:
+        r"""Compose: `p * q` is "`q` first, then `p`",
+        `(p * q).as_matrix() == p.as_matrix() @ q.as_matrix()`; the batch shapes broadcast.
+        """
+        if not isinstance(other, Rotation):
+            return NotImplemented
+        check_broadcast("Rotation.__mul__", ("self", "other"), self.shape, other.shape)
+        q = quat_multiply(self.wxyz, other.wxyz)
+        return type(self)._new(quat_canonicalize(quat_normalize(q)))
+
+    def __pow__(self, n, modulus: None = None) -> Rotation:
+        r"""Power: the angle scaled by `n` about the same axis,
+        `r ** n == Rotation.from_rotvec(n * r.as_rotvec())` (principal root for fractional
+        `n`); for a concrete `n` of 0, 1 or -1 exactly the identity, `r` and `r.inv()`.
+        """
+        if modulus is not None:
+            raise NotImplementedError("Rotation.__pow__: modulus not supported")
+        if not isinstance(n, numbers.Real):
+            n = float_input("Rotation.__pow__", "n", n)
+            if n.shape == (1,):
+                n = n[0]
+            elif n.ndim != 0:
+                raise ValueError(
+                    f"Rotation.__pow__: argument `n` must have shape () or (1,), got "
+                    f"{tuple(n.shape)}"
+                )
+        if _concrete(n):
+            if n == 0:
+                return type(self).identity(shape=self.shape)
+            if n == 1:
+                return type(self)._new(self.wxyz)
+            if n == -1:
+                return self.inv()
+        q = rotvec_to_quat(n * quat_to_rotvec(self.wxyz))
+        return type(self)._new(quat_canonicalize(q))
+
+    def inv(self) -> Rotation:
+        r"""The inverse rotations: `r.inv().as_matrix() == r.as_matrix().T`, and
+        `r.inv().wxyz == quat_canonicalize(quat_conjugate(r.wxyz))`.
+
+        **Returns:**
+
+        A `Rotation` of shape `r.shape`.
+        """
+        return type(self)._new(quat_canonicalize(quat_conjugate(self.wxyz)))
+
+    def magnitude(self) -> Float[Array, "*batch"]:
+        r"""The rotation angles, in $[0, \pi]$: `r.magnitude() == |r.as_rotvec()|`.
+
+        **Returns:**
+
+        Shape `r.shape`.
+        """
+        return quat_distance(quat_identity(dtype=self.wxyz.dtype), self.wxyz)
+
+    def approx_equal(
+        self, other: Rotation, atol=None, degrees: Flag = False
+    ) -> Bool[Array, "*batch"]:
+        r"""Whether the angle between two rotations is below `atol`:
+        `p.approx_equal(q) == ((q * p.inv()).magnitude() < atol)`.
+
+        **Arguments:**
+
+        - `other`: rotations; the batch shapes broadcast.
+        - `atol`: the angular tolerance; `None` for $10^{-8}$ rad (SciPy's default).
+        - `degrees`: whether `atol` is in degrees (with `atol=None` a warning, as SciPy).
+
+        **Returns:**
+
+        Booleans, shape `broadcast(p.shape, q.shape)`.
+        """
+        fn = "Rotation.approx_equal"
+        degrees = check_flag(fn, "degrees", degrees)
+        atol = check_tolerance(fn, "atol", atol)
+        if atol is None:
+            if degrees:
+                warnings.warn(
+                    "atol must be set to use the degrees flag, defaulting to 1e-8 radians.",
+                    stacklevel=2,
+                )
+            atol = _APPROX_EQUAL_ATOL
+        elif degrees:
+            atol = jnp.deg2rad(atol)
+        check_broadcast(fn, ("self", "other"), self.shape, other.shape)
+        return quat_distance(self.wxyz, other.wxyz) < atol
+
+    def mean(self, weights: RealArrayLike | None = None, axis=None) -> Rotation:
+        r"""The chordal L2 mean (Markley et al. 2007), over all rotations or over `axis`:
+        `r.mean().wxyz == quat_mean(r.wxyz.reshape(-1, 4))`.
+
+        **Arguments:**
+
+        - `weights`: non-negative weights, broadcasting against `r.shape`; a negative
+          weight raises `ValueError` (concrete) or gives NaN (traced).
+        - `axis`: an axis or a tuple of axes of `r.shape` to average over; `None` for all.
+
+        **Returns:**
+
+        A `Rotation` of the remaining batch shape (single for `axis=None`).
+        """
+        fn = "Rotation.mean"
+        q = jnp.atleast_2d(self.wxyz)
+        batch = q.shape[:-1]
+        nd = len(batch)
+        if batch[0] == 0:
+            raise ValueError(f"{fn}: Mean of an empty rotation set is undefined.")
+        if axis is None:
+            axes = tuple(range(nd))
+        elif isinstance(axis, numbers.Integral):
+            axes = (int(axis),)
+        elif isinstance(axis, tuple):
+            axes = axis
+        else:
+            raise ValueError(f"{fn}: `axis` must be None, int, or tuple of ints.")
+        if axes and (min(axes) < -nd or max(axes) > nd - 1):
+            raise ValueError(f"{fn}: axis {axis} is out of bounds for rotations of shape {batch}.")
+        axes = tuple(sorted({a % nd for a in axes}))
+        keep = tuple(i for i in range(nd) if i not in axes)
+        keep_shape = tuple(batch[i] for i in keep)
+        order = keep + axes
+        if weights is None:
+            w = jnp.ones(batch, q.dtype)
+        else:
+            w = float_input(fn, "weights", weights)
+            check_broadcast(fn, ("rotations", "weights"), batch, w.shape)
+            if _concrete(w) and np.any(np.asarray(w) < 0):
+                raise ValueError(f"{fn}: `weights` must be non-negative.")
+            q, w = common_float(q, w)
+            w = jnp.broadcast_to(w, batch)
+        q = jnp.transpose(q, order + (nd,)).reshape(keep_shape + (-1, 4))
+        w = jnp.transpose(w, order).reshape(keep_shape + (-1,))
+        return type(self)._new(quat_mean(q, weights=w))
+
+    # ----------------------------------------------------------------------------------
+    # Container
+    # ----------------------------------------------------------------------------------
+
+    @property
+    def single(self) -> bool:
+        """Whether this is a single rotation (`wxyz` of shape `(4,)`)."""
+        return self.wxyz.ndim == 1
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """The batch shape, `wxyz.shape[:-1]` (`()` for a single rotation)."""
+        return tuple(self.wxyz.shape[:-1])
+
+    def __bool__(self) -> bool:
+        return True
+
+    def __len__(self) -> int:
+        if self.single:
+            raise TypeError("Single rotation has no len().")
+        return self.wxyz.shape[0]
+
+    def _check_subscriptable(self):
+        if self.single:
+            raise TypeError("Single rotation is not subscriptable.")
+
+    def _check_bounds(self, indexer):
+        n = self.wxyz.shape[0]
+        if isinstance(indexer, numbers.Integral) and not -n <= indexer < n:
+            raise IndexError(f"index {indexer} is out of bounds for axis 0 with size {n}")
+        if isinstance(indexer, np.ndarray) and np.issubdtype(indexer.dtype, np.integer):
+            if indexer.size and (indexer.min() < -n or indexer.max() >= n):
+                raise IndexError(f"index out of bounds for axis 0 with size {n}")
+
+    def __getitem__(self, indexer) -> Rotation:
+        self._check_subscriptable()
+        indexer = _index(indexer)
+        self._check_bounds(indexer)
+        if indexer is Ellipsis:
+            return type(self)._new(self.wxyz)
+        return type(self)._new(self.wxyz[indexer, ...])
+
+    def __setitem__(self, indexer, value: Rotation):
+        self._check_subscriptable()
+        if not isinstance(value, Rotation):
+            raise TypeError("value must be a Rotation object")
+        indexer = _index(indexer)
+        self._check_bounds(indexer)
+        q = self.wxyz.at[indexer].set(value.wxyz.astype(self.wxyz.dtype))
+        # Rebinds the field; the old array is not mutated.
+        object.__setattr__(self, "wxyz", q)
+
+    def __iter__(self) -> Iterator[Rotation]:
+        # Not a generator itself, so that `iter(single)` raises at once.
+        if self.single:
+            raise TypeError("Single rotation is not iterable.")
+        return (type(self)._new(self.wxyz[i]) for i in range(self.wxyz.shape[0]))
+
+    def __repr__(self) -> str:
+        if not _concrete(self.wxyz):
+            return f"Rotation(wxyz={self.wxyz!r})"
+        m = repr(np.asarray(self.as_matrix())).splitlines()
+        m[1:] = [" " * 21 + line for line in m[1:]]
+        return "Rotation.from_matrix(" + "\n".join(m) + ")"
