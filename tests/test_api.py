@@ -77,6 +77,32 @@ def test_class_docstring(name):
             assert f"`{field}`" in doc, f"{name}: field `{field}` is not documented"
 
 
+# Objects (`jaxrot._objects`): classes whose methods are API, documented as functions are.
+OBJECTS = [n for n in CLASSES if getattr(jaxrot, n).__module__.startswith("jaxrot._objects")]
+
+
+@pytest.mark.parametrize("name", OBJECTS)
+def test_object_methods_documented(name):
+    """Every public method, constructor and property of an object has a summary
+    sentence; methods have **Returns:**, and **Arguments:** when they take any."""
+    cls = getattr(jaxrot, name)
+    public = [m for m in vars(cls) if not m.startswith("_")]
+    assert public, f"{name}: no public methods"
+    for member in public:
+        raw = inspect.getattr_static(cls, member)
+        fn = raw.fget if isinstance(raw, property) else getattr(raw, "__func__", raw)
+        doc = inspect.getdoc(fn)
+        assert doc and doc.split("\n\n")[0].rstrip().endswith("."), f"{name}.{member}: no summary"
+        if isinstance(raw, property):
+            continue
+        params = [p for p in inspect.signature(fn).parameters if p not in ("self", "cls")]
+        assert "**Returns:**" in doc, f"{name}.{member}: no **Returns:** section"
+        if params:
+            assert "**Arguments:**" in doc, f"{name}.{member}: no **Arguments:** section"
+            for p in params:
+                assert f"`{p}`" in doc.split("**Returns:**")[0], f"{name}.{member}: `{p}`"
+
+
 @pytest.mark.parametrize("name", FUNCTIONS)
 def test_options_are_keyword_only(name):
     """Every option is keyword-only. The rule: a parameter is an *argument* (positional)

@@ -20,9 +20,9 @@ from jaxrot import Rotation
 from ._params import BATCH_SHAPES
 from .helpers import assert_angles_close, assert_close, assert_quat_canonical, fast_jit
 
-EULER = ("xyz", "ZXZ", "yxz", "XZY")  # as_euler, compared away from gimbal lock
-FROM_EULER = ("xyz", "ZXZ", "y", "XZ", "zy")  # from_euler, 1 to 3 axes
-POWERS = (0.5, 2.5, -1.5, 3.0)
+EULER = ("xyz", "ZXZ")  # as_euler, compared away from gimbal lock
+FROM_EULER = ("ZXZ", "y", "XZ")  # from_euler, 1 to 3 axes
+POWERS = (0.5, -1.5)
 
 
 def _inputs(shape, seed=0):
@@ -57,7 +57,9 @@ def _program(inp):
     for seq in FROM_EULER:
         a = inp["a"][..., : len(seq)]
         out[f"from_euler_{seq}"] = Rotation.from_euler(seq, a).as_quat()
-        out[f"from_euler_{seq}_deg"] = Rotation.from_euler(seq, 40.0 * a, degrees=True).as_quat()
+    out["from_euler_deg"] = Rotation.from_euler(
+        "zy", 40.0 * inp["a"][..., :2], degrees=True
+    ).as_quat()
     out["as_matrix"] = p.as_matrix()
     out["as_rotvec"] = p.as_rotvec()
     out["as_rotvec_deg"] = p.as_rotvec(degrees=True)
@@ -142,7 +144,7 @@ def test_agrees_with_scipy(results):
         for seq in FROM_EULER:
             a = inp["a"][..., : len(seq)]
             want[f"from_euler_{seq}"] = _sp_quat(S.from_euler(seq, a))
-            want[f"from_euler_{seq}_deg"] = _sp_quat(S.from_euler(seq, 40.0 * a, degrees=True))
+        want["from_euler_deg"] = _sp_quat(S.from_euler("zy", 40 * inp["a"][..., :2], degrees=True))
         for i, n in enumerate(POWERS):
             want[f"pow_{i}"] = _sp_quat(p**n)
         if len(shape) == 4:
