@@ -98,6 +98,9 @@ def _program(inp):
     out["id_euler"] = Rotation.from_euler("xyz", a).as_matrix() - (
         jaxrot.rz(a[..., 2]) @ jaxrot.ry(a[..., 1]) @ jaxrot.rx(a[..., 0])
     )
+    out["id_matrix"] = Rotation.from_matrix(inp["M"]).as_matrix() - jaxrot.project_to_rotation(
+        inp["M"]
+    )
     out["id_rotvec"] = Rotation.from_rotvec(inp["v"]).wxyz - jaxrot.rotvec_to_quat(inp["v"])
     return out
 
@@ -172,7 +175,7 @@ def test_identities_with_the_function_layer(results):
     for shape, _, out in results:
         ctx = f"batch {shape}"
         assert_close(out["id_quat"], out["id_quat_ref"], 1e-15, f"{ctx}: from_quat/as_quat")
-        for key in ("id_mul", "id_apply", "id_inv", "id_mag", "id_pow", "id_euler"):
+        for key in ("id_mul", "id_apply", "id_inv", "id_mag", "id_pow", "id_euler", "id_matrix"):
             assert_close(out[key], np.zeros(np.shape(out[key])), 1e-14, f"{ctx}: {key}")
         np.testing.assert_array_equal(out["id_rotvec"], 0.0)
 
@@ -320,6 +323,9 @@ def test_single_and_stacked_semantics():
     a, b = Rotation.random(shape=(5, 1), rng=0), Rotation.random(shape=(1, 6), rng=1)
     assert (a * b).shape == (5, 6) and a.apply(np.ones((1, 6, 3))).shape == (5, 6, 3)
     assert single.apply(np.ones(3)).shape == (3,)
+    # float32 stays float32 (SciPy computes in float64).
+    r32 = Rotation.from_quat(q.astype(np.float32))
+    assert r32.wxyz.dtype == np.float32 and r32.apply(np.ones(3, np.float32)).dtype == np.float32
     assert Rotation.identity(1).apply(np.ones(3)).shape == (1, 3)
 
 
