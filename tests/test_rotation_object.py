@@ -269,11 +269,17 @@ def test_gradients_finite_at_special_points():
                 )
             )
         )(vs)
-        return g, jax.vmap(jax.grad(ref))(vs), jf, jr, mag, quat
+        # grad through from_matrix (projection to SO(3), Shepperd) at rotation matrices.
+        mat = jax.vmap(
+            jax.grad(lambda v: Rotation.from_matrix(jaxrot.rotvec_to_matrix(v)).apply(x).sum())
+        )(vs)
+        return g, jax.vmap(jax.grad(ref))(vs), jf, jr, mag, quat, mat
 
-    g, g_ref, jf, jr, mag, quat = fast_jit(all_derivatives)(points)
-    for name, value in [("grad", g), ("jacfwd", jf), ("jacrev", jr), ("pow", mag), ("mean", quat)]:
+    g, g_ref, jf, jr, mag, quat, mat = fast_jit(all_derivatives)(points)
+    named = [("grad", g), ("jacfwd", jf), ("jacrev", jr), ("pow", mag), ("mean", quat)]
+    for name, value in named + [("from_matrix", mat)]:
         assert np.all(np.isfinite(value)), name
+    assert_close(mat, g_ref, 1e-10, "grad through from_matrix")
     assert_close(g, g_ref, 1e-12, "grad of apply against rotvec_to_matrix")
 
 
