@@ -208,7 +208,7 @@ def test_random():
     batched = fast_jit(jax.vmap(lambda k: Rotation.random(rng=k)))(keys)
     assert batched.shape == (3,)
     np.testing.assert_array_equal(batched.wxyz[1], Rotation.random(rng=keys[1]).wxyz)
-    with pytest.raises(ValueError, match="only one of `num` or `shape`"):
+    with pytest.raises(ValueError, match="Only one of `num` or `shape`"):
         Rotation.random(2, shape=(2,))
 
 
@@ -397,11 +397,11 @@ def test_structural_errors_name_method_argument_and_shapes():
         (lambda: r * Rotation.random(2, rng=0), r"Rotation.__mul__: batch shapes do not broadcast"),
         (
             lambda: r ** np.ones(2),
-            r"Rotation.__pow__: argument `n` must have shape \(\) or \(1,\), got \(2,\)",
+            r"Rotation.__pow__: .*argument `n` must have shape \(\) or \(1,\), got \(2,\)",
         ),
         (lambda: r.mean(axis=1), r"Rotation.mean: axis"),
         (lambda: r.mean(np.ones(2)), r"Rotation.mean: batch shapes do not broadcast"),
-        (lambda: Rotation.identity(2, shape=(2,)), r"only one of `num` or `shape`"),
+        (lambda: Rotation.identity(2, shape=(2,)), r"Only one of `num` or `shape`"),
     ]
     for call, pattern in cases:
         with pytest.raises(ValueError, match=pattern):

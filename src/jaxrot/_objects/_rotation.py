@@ -64,7 +64,7 @@ def _concrete(*xs) -> bool:
 def _shape_arg(fn: str, num, shape) -> tuple[int, ...]:
     """The batch shape of `identity`/`random`: `num` (None: a single rotation) or `shape`."""
     if num is not None and shape is not None:
-        raise ValueError(f"{fn}: only one of `num` or `shape` can be specified.")
+        raise ValueError(f"{fn}: Only one of `num` or `shape` can be specified.")
     if shape is not None:
         if isinstance(shape, numbers.Integral):
             return (int(shape),)
@@ -503,7 +503,8 @@ class Rotation(eqx.Module):
                 n = n[0]
             elif n.ndim != 0:
                 raise ValueError(
-                    f"Rotation.__pow__: argument `n` must have shape () or (1,), got "
+                    "Rotation.__pow__: Array exponent must be a scalar: argument `n` must have "
+                    "shape () or (1,), got "
                     f"{tuple(n.shape)}"
                 )
         if _concrete(n):
