@@ -191,6 +191,12 @@ def test_exact_special_powers_and_identity():
         Rotation.identity(shape=3).as_quat(), SciPyRotation.identity(3).as_quat()
     )
     assert repr(Rotation.identity()) == repr(SciPyRotation.identity())
+    # normalize=False keeps the values and picks the canonical sign only.
+    u = -np.array([0.0, 0.6, 0.0, 0.8])
+    np.testing.assert_array_equal(
+        Rotation(u, normalize=False).wxyz, jaxrot.quat_canonicalize(jaxrot.quat_from_xyzw(u))
+    )
+    np.testing.assert_array_equal(Rotation(2 * u, normalize=False).as_quat(), -2 * u)
 
 
 def test_random():

@@ -146,8 +146,10 @@ class Rotation(eqx.Module):
     ($w \ge 0$), so `as_quat(canonical=False)` returns it too (SciPy returns the sign it
     was given); both are the same rotation. Floats keep their dtype (float32 stays
     float32; SciPy computes in float64). `approx_equal` and `magnitude` of single
-    rotations return 0-d arrays. `Rotation(quat)` normalises and canonicalises like
-    `from_quat`; `copy` has no effect (JAX arrays are immutable). `r[i] = p` rebinds
+    rotations return 0-d arrays. The constructor is SciPy's,
+    `Rotation(quat, normalize=True, copy=True, scalar_first=False)` (scalar last), and
+    equals `from_quat`; `normalize=False` trusts unit input and only picks the canonical
+    sign; `copy` has no effect (JAX arrays are immutable). `r[i] = p` rebinds
     `r.wxyz` to `r.wxyz.at[i].set(p.wxyz)`: no array is mutated, and other references to
     the old array keep it. Not here yet: `from_mrp`/`as_mrp`,
     `from_davenport`/`as_davenport`, `create_group`, `reduce`, `align_vectors`.
@@ -172,7 +174,7 @@ class Rotation(eqx.Module):
             q = quat_from_xyzw(q)
         if normalize:
             if _concrete(q) and np.any(np.asarray(quat_norm(q)) == 0):
-                raise ValueError(f"{fn}: found zero norm quaternions in `quat`.")
+                raise ValueError(f"{fn}: Found zero norm quaternions in `quat`.")
             q = quat_normalize(q)
         self.wxyz = quat_canonicalize(q)
 
@@ -210,7 +212,7 @@ class Rotation(eqx.Module):
         if not scalar_first:
             q = quat_from_xyzw(q)
         if _concrete(q) and np.any(np.asarray(quat_norm(q)) == 0):
-            raise ValueError(f"{fn}: found zero norm quaternions in `quat`.")
+            raise ValueError(f"{fn}: Found zero norm quaternions in `quat`.")
         return cls._new(quat_canonicalize(quat_normalize(q)))
 
     @classmethod
