@@ -22,7 +22,7 @@ from .helpers import assert_angles_close, assert_close, assert_quat_canonical, f
 
 EULER = ("xyz", "ZXZ")  # as_euler, compared away from gimbal lock
 FROM_EULER = ("ZXZ", "y", "XZ")  # from_euler, 1 to 3 axes
-POWERS = (0.5, -1.5)
+POWERS = (-1.5,)  # traced exponents; 2.5 is a concrete one
 
 
 def _inputs(shape, seed=0):
@@ -93,9 +93,10 @@ def _program(inp):
     out["id_apply"] = p.apply(inp["x"]) - (p.as_matrix() @ inp["x"][..., None])[..., 0]
     out["id_inv"] = p.inv().as_matrix() - jnp.swapaxes(p.as_matrix(), -1, -2)
     out["id_mag"] = p.magnitude() - jnp.linalg.norm(p.as_rotvec(), axis=-1)
-    out["id_pow"] = (p**2.5).as_quat() - Rotation.from_rotvec(2.5 * p.as_rotvec()).as_quat()
+    out["pow_c"] = (p**2.5).as_quat()
+    out["id_pow"] = out["pow_c"] - Rotation.from_rotvec(2.5 * out["as_rotvec"]).as_quat()
     a = inp["a"]
-    out["id_euler"] = Rotation.from_euler("xyz", a).as_matrix() - (
+    out["id_euler"] = e.as_matrix() - (
         jaxrot.rz(a[..., 2]) @ jaxrot.ry(a[..., 1]) @ jaxrot.rx(a[..., 0])
     )
     out["id_matrix"] = Rotation.from_matrix(inp["M"]).as_matrix() - jaxrot.project_to_rotation(
@@ -150,6 +151,7 @@ def test_agrees_with_scipy(results):
         want["from_euler_deg"] = _sp_quat(S.from_euler("zy", 40 * inp["a"][..., :2], degrees=True))
         for i, n in enumerate(POWERS):
             want[f"pow_{i}"] = _sp_quat(p**n)
+        want["pow_c"] = _sp_quat(p**2.5)
         if len(shape) == 4:
             want["mean_axis0"] = _sp_quat(p.mean(axis=0))
             want["mean_axes"] = _sp_quat(p.mean(inp["w"], axis=(0, 2)))
