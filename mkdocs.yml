@@ -72,6 +72,7 @@ nav:
       - Axis-angle and rotation vectors: axis_angle.md
       - Quaternions: quaternions.md
       - Rotation groups and symmetry: groups.md
+  - Rotation objects (SciPy's interface): rotation.md
   - Choosing a parameterisation: choosing.md
   - Gradients and gimbal lock: gradients.md
   - Fitting: fitting.md

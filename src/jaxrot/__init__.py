@@ -20,6 +20,7 @@ from ._fitting._closed_form import horn, kabsch, umeyama
 from ._fitting._degeneracy import fit_is_degenerate
 from ._fitting._solve import fit_rotation
 from ._fitting._status import FitResult, FitStatus
+from ._objects._rotation import Rotation
 from ._representations._axis_angle import (
     axis_angle_to_matrix,
     axis_angle_to_quat,
@@ -88,6 +89,7 @@ __all__ = [
     "FitResult",
     "FitStatus",
     "align_vectors",
+    "Rotation",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
     "dyadic",
