@@ -23,6 +23,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
+import scipy._lib._array_api as _array_api  # noqa: E402
 import scipy.spatial.transform as _transform  # noqa: E402
 
 import jaxrot  # noqa: E402
@@ -74,16 +75,17 @@ class _AdapterMeta(type):
     the jaxrot class, called through `_call`."""
 
     def __getattr__(cls, name):
-        native = cls._native()
-        attr = getattr(native, name)
-        if callable(attr):
-
+        if name.startswith("__"):
+            raise AttributeError(name)
+        native = getattr(jaxrot, cls._name, None)
+        if CONTROL or native is None or callable(getattr(native, name, None)):
+            # resolved when called: a test file may name a method at import time
             def method(*args, **kwargs):
-                return _call(attr, *args, **kwargs)
+                return _call(getattr(cls._native(), name), *args, **kwargs)
 
             method.__name__ = name
             return method
-        return _wrap(attr)
+        return _wrap(getattr(native, name))
 
 
 class _Adapter(metaclass=_AdapterMeta):
@@ -160,6 +162,11 @@ class _Adapter(metaclass=_AdapterMeta):
     def __reduce__(self):
         return (type(self)._from_native, (self._obj,))
 
+
+# SciPy's tests mark each test with the array backends its functions support, looked up
+# by SciPy's function objects; on the NumPy backend alone the marks do nothing.
+_array_api.make_xp_pytest_marks = lambda *funcs, **kwargs: []
+_array_api.make_xp_test_case = lambda *funcs, **kwargs: (lambda test: test)
 
 ADAPTERS = {name: type(name, (_Adapter,), {"_name": name}) for name in NAMES}
 for _name, _adapter in ADAPTERS.items():
