@@ -29,6 +29,7 @@ from ._representations._axis_angle import (
     rotvec_to_matrix,
     rotvec_to_quat,
 )
+from ._representations._davenport import davenport_to_quat, quat_to_davenport
 from ._representations._elementary import rx, ry, rz
 from ._representations._euler import (
     euler_is_gimbal_locked,
@@ -47,6 +48,7 @@ from ._representations._linalg import (
     skew,
     vee,
 )
+from ._representations._mrp import matrix_to_mrp, mrp_to_matrix, mrp_to_quat, quat_to_mrp
 from ._representations._quaternion import (
     matrix_distance,
     matrix_to_quat,
@@ -75,6 +77,7 @@ from ._representations._so2 import (
     so2_reflection,
     so2_to_complex,
 )
+from ._representations._vectors import quat_shortest_arc
 from ._tools._detective import ConventionMatch, EulerIdentification, identify_euler_convention
 from ._tools._interop import from_jaxlie, from_scipy, to_jaxlie, to_scipy
 
@@ -87,6 +90,7 @@ __all__ = [
     "FitStatus",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
+    "davenport_to_quat",
     "dyadic",
     "euler_is_gimbal_locked",
     "euler_jacobian",
@@ -107,8 +111,11 @@ __all__ = [
     "matrix_distance",
     "matrix_to_axis_angle",
     "matrix_to_euler",
+    "matrix_to_mrp",
     "matrix_to_quat",
     "matrix_to_rotvec",
+    "mrp_to_matrix",
+    "mrp_to_quat",
     "numerical_rank",
     "project_to_rotation",
     "quat_canonicalize",
@@ -127,10 +134,13 @@ __all__ = [
     "quat_rate_matrix",
     "quat_right_matrix",
     "quat_rotate",
+    "quat_shortest_arc",
     "quat_slerp",
     "quat_to_axis_angle",
+    "quat_to_davenport",
     "quat_to_euler",
     "quat_to_matrix",
+    "quat_to_mrp",
     "quat_to_rotvec",
     "quat_to_xyzw",
     "rotvec_jacobian",

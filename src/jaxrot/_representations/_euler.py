@@ -208,12 +208,27 @@ def _euler_from_unit_quat(q, axes, intrinsic: bool, degrees: Flag):
     else:
         # Rotating the quaternion by 45 degrees about j turns Tait–Bryan into proper Euler.
         a, b, c, d = w - qj, qi + qk, qj + w, qk - qi
+    first, mid, third = _proper_angles(a, b, c, d, intrinsic, q.dtype)
+    if not proper:
+        third = third * sign
+        mid = mid - 0.5 * jnp.pi
+    first, third = wrap_angle(first), wrap_angle(third)
+    out = stack([third, mid, first] if intrinsic else [first, mid, third], -1)
+    return jnp.rad2deg(out) if degrees else out
+
+
+def _proper_angles(a, b, c, d, intrinsic: bool, dtype):
+    """(first, middle, third), unwrapped, of the proper sequence whose (rotated) quaternion
+    components are (a, b, c, d) (Bernardes & Viollet 2022): first and third in the order
+    of the extrinsic sequence (the reversed one where `intrinsic`), middle in [0, pi]. At
+    lock (middle within 10 ulp of 0 or pi) the angle that is third in the output order of
+    the letters is 0. Shared with the Davenport angles."""
     # hypot with a zero gradient at 0 (safe_sqrt is safe_norm of the pair, without
     # stacking the pair into an array that XLA:CPU would reduce in a separate kernel).
     n_ab = safe_sqrt(a * a + b * b)
     n_cd = safe_sqrt(c * c + d * d)
     mid = 2.0 * safe_atan2(n_cd, n_ab)
-    tol = _lock_tolerance(q.dtype)
+    tol = _lock_tolerance(dtype)
     lock0 = mid <= tol
     lock_pi = mid >= jnp.pi - tol
     # At lock one of the pairs is (0, 0), where atan2 has no gradient; it is unused there.
@@ -230,12 +245,7 @@ def _euler_from_unit_quat(q, axes, intrinsic: bool, degrees: Flag):
         locked = jnp.where(lock0, 2.0 * half_sum, -2.0 * half_diff)
         first = jnp.where(lock0 | lock_pi, locked, first)
         third = jnp.where(lock0 | lock_pi, 0.0, third)
-    if not proper:
-        third = third * sign
-        mid = mid - 0.5 * jnp.pi
-    first, third = wrap_angle(first), wrap_angle(third)
-    out = stack([third, mid, first] if intrinsic else [first, mid, third], -1)
-    return jnp.rad2deg(out) if degrees else out
+    return first, mid, third
 
 
 def matrix_to_euler(
