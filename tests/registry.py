@@ -42,6 +42,19 @@ def _quat_to_matrix(q):
     )
 
 
+def _davenport_axes(rng, shape):
+    """Rows n1, n2, n3 with n2 orthogonal to n1 and n3 (n1, n3 otherwise random), of
+    lengths 0.5 to 2 (any finite non-zero length is valid)."""
+    n2 = _unit(rng.normal(size=shape + (3,)))
+
+    def perpendicular():
+        a = rng.normal(size=shape + (3,))
+        return _unit(a - np.sum(a * n2, -1, keepdims=True) * n2)
+
+    axes = np.stack([perpendicular(), n2, perpendicular()], -2)
+    return axes * rng.uniform(0.5, 2.0, size=shape + (3, 1))
+
+
 def _so2(a):
     c, s = np.cos(a), np.sin(a)
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
@@ -78,6 +91,8 @@ KINDS = {
     # `dst` of a fit: the `points` of the same seed, rotated (plus noise).
     "rotated_points": Kind((5, 3), lambda rng, s: _points_and_rotated(rng, s)[1]),
     "jacobian": Kind((9, 3), lambda rng, s: rng.normal(size=s + (9, 3))),
+    # Davenport axes (rows): consecutive ones orthogonal.
+    "axes": Kind((3, 3), _davenport_axes),
 }
 
 
@@ -198,6 +213,9 @@ ENTRIES = [
     Entry("euler_variants", (E(),), ((4, 3, 3),)),
     Entry("small_angle_matrix", (E(),), (F33,)),
     Entry("euler_is_gimbal_locked", (E(),), (F,), out="bool"),
+    # Davenport angles
+    Entry("davenport_to_quat", (_a("axes", "axes", "(..., 3, 3)"), E()), (F4,), {"order": "i"}),
+    Entry("quat_to_davenport", (Q(), _a("axes", "axes", "(..., 3, 3)")), (F3,)),
     # axis-angle and rotation vectors
     Entry("axis_angle_to_matrix", (V("axis"), ANGLE()), (F33,)),
     Entry("axis_angle_to_quat", (V("axis"), ANGLE()), (F4,)),
@@ -207,6 +225,12 @@ ENTRIES = [
     Entry("matrix_to_rotvec", (R33(),), (F3,)),
     Entry("rotvec_to_quat", (V(),), (F4,)),
     Entry("quat_to_rotvec", (Q(),), (F3,)),
+    # modified Rodrigues parameters, rotations between directions
+    Entry("mrp_to_quat", (V("p"),), (F4,)),
+    Entry("mrp_to_matrix", (V("p"),), (F33,)),
+    Entry("quat_to_mrp", (Q(),), (F3,)),
+    Entry("matrix_to_mrp", (R33(),), (F3,)),
+    Entry("quat_shortest_arc", (V("u"), V("v")), (F4,)),
     # quaternions
     Entry("quat_multiply", (Q(), Q("r")), (F4,)),
     Entry("quat_conjugate", (Q(),), (F4,)),

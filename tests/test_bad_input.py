@@ -116,6 +116,9 @@ def test_quat_mean_errors():
         ("matrix_distance", (np.zeros((3, 3, 3)), np.zeros((2, 3, 3)))),
         ("axis_angle_to_matrix", (np.ones((3, 3)), np.zeros(2))),
         ("quat_slerp", (np.zeros((3, 4)), np.zeros((3, 4)), np.zeros(2))),
+        ("davenport_to_quat", (np.zeros((3, 3, 3)), np.zeros((2, 3)))),
+        ("quat_to_davenport", (np.zeros((3, 4)), np.zeros((2, 3, 3)))),
+        ("quat_shortest_arc", (np.zeros((3, 3)), np.zeros((2, 3)))),
     ],
 )
 def test_batch_shapes_that_do_not_broadcast(name, args):
@@ -180,6 +183,8 @@ ZERO_CASES = {
     "quat_normalize": lambda q: jaxrot.quat_normalize(q),
     "quat_inverse": lambda q: jaxrot.quat_inverse(q),
     "quat_distance": lambda q: jaxrot.quat_distance(q, np.array([1.0, 0.0, 0.0, 0.0])),
+    "quat_to_mrp": lambda q: jaxrot.quat_to_mrp(q),
+    "quat_to_davenport": lambda q: jaxrot.quat_to_davenport(q, np.eye(3)),
 }
 
 
@@ -225,6 +230,16 @@ NAN_CASES = {
     "quat_mean": lambda: jaxrot.quat_mean(np.stack([NAN4, V4])),
     "project_to_rotation": lambda: jaxrot.project_to_rotation(NAN33),
     "so2_angle": lambda: jaxrot.so2_angle(np.full((2, 2), np.nan)),
+    "mrp_to_quat": lambda: jaxrot.mrp_to_quat(NAN3),
+    "mrp_to_matrix": lambda: jaxrot.mrp_to_matrix(NAN3),
+    "quat_to_mrp": lambda: jaxrot.quat_to_mrp(NAN4),
+    "matrix_to_mrp": lambda: jaxrot.matrix_to_mrp(NAN33),
+    "davenport_to_quat(axes)": lambda: jaxrot.davenport_to_quat(NAN33, np.ones(3)),
+    "davenport_to_quat(angles)": lambda: jaxrot.davenport_to_quat(M3, NAN3),
+    "quat_to_davenport(q)": lambda: jaxrot.quat_to_davenport(NAN4, M3),
+    "quat_to_davenport(axes)": lambda: jaxrot.quat_to_davenport(V4, NAN33),
+    "quat_shortest_arc(u)": lambda: jaxrot.quat_shortest_arc(NAN3, np.ones(3)),
+    "quat_shortest_arc(v)": lambda: jaxrot.quat_shortest_arc(np.ones(3), NAN3),
 }
 
 
@@ -368,6 +383,8 @@ FLAG_CASES = [
     ("euler_variants", (V3,), "degrees"),
     ("small_angle_matrix", (V3,), "degrees"),
     ("euler_is_gimbal_locked", (V3,), "degrees"),
+    ("davenport_to_quat", (M3, V3), "degrees"),
+    ("quat_to_davenport", (V4, M3), "degrees"),
     ("rx", (0.3,), "degrees"),
     ("ry", (0.3,), "degrees"),
     ("rz", (0.3,), "degrees"),

@@ -168,6 +168,9 @@ BROADCAST = {
     "axis_angle_to_matrix": ("axis_angle_to_matrix", {"axis": (3, 1), "angle": (2,)}),
     "axis_angle_to_quat": ("axis_angle_to_quat", {"axis": (3, 1), "angle": (2,)}),
     "dyadic": ("dyadic", {"x": (3, 1), "u": (2,)}),
+    "davenport_to_quat": ("davenport_to_quat", {"axes": (3, 1), "angles": (2,)}),
+    "quat_to_davenport": ("quat_to_davenport", {"q": (3, 1), "axes": (2,)}),
+    "quat_shortest_arc": ("quat_shortest_arc", {"u": (3, 1), "v": (2,)}),
     "quat_mean": ("quat_mean", {"q": (3, 1), "weights": (2,)}),
 }
 

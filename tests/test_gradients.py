@@ -274,6 +274,7 @@ CASES = {
             ("quat_from_xyzw", jaxrot.quat_from_xyzw),
             ("quat_left_matrix", jaxrot.quat_left_matrix),
             ("quat_right_matrix", jaxrot.quat_right_matrix),
+            ("quat_to_mrp", jaxrot.quat_to_mrp),
         ],
         quat_grid,
         lambda: _random_quats_nonunit(N_RANDOM_FD, 122),
@@ -285,6 +286,7 @@ CASES = {
             ("matrix_to_axis_angle.axis", lambda x: jaxrot.matrix_to_axis_angle(_m(x))[0]),
             ("matrix_to_axis_angle.angle", lambda x: jaxrot.matrix_to_axis_angle(_m(x))[1]),
             ("vee", lambda x: jaxrot.vee(_m(x))),
+            ("matrix_to_mrp", lambda x: jaxrot.matrix_to_mrp(_m(x))),
         ],
         lambda: matrix_grid().reshape(-1, 9),
         lambda: _random_matrices(N_RANDOM_FD, 127),
@@ -334,6 +336,114 @@ CASES = {
         lambda: random_euler("xyz", N_RANDOM_FD, 144),
     ),
 }
+
+
+# Davenport axes (rows) that are not coordinate axes: n2 orthogonal to n1 and n3, and
+# n1 . n3 neither 0 nor 1 (lambda neither 0 nor pi/2 in either order).
+DAVENPORT_AXES = np.array(
+    [[2.0 / 3, 2.0 / 3, 1.0 / 3], [-2.0 / 3, 1.0 / 3, 2.0 / 3], [0.6, 0.0, 0.8]]
+)
+DAVENPORT_AXES[2] -= (DAVENPORT_AXES[2] @ DAVENPORT_AXES[1]) * DAVENPORT_AXES[1]
+
+
+def _davenport_lambda(axes, order):
+    n1, n2, n3 = axes if order == "extrinsic" else axes[::-1]
+    return np.arctan2(n3 @ np.cross(n1, n2), n3 @ n1)
+
+
+def davenport_angle_grid(order):
+    """Identity, tiny and pi angles, and the lock of DAVENPORT_AXES in `order` (the middle
+    angle at an end of its range): exact, +-1e-9, 1e-6 away."""
+    lam = _davenport_lambda(DAVENPORT_AXES, order)
+    sgn = 1.0 if lam >= 0 else -1.0
+    rng = np.random.default_rng(150)
+    rows = [np.zeros(3), *(np.full(3, s) for s in SMALL), np.full(3, np.pi)]
+    for end in (0.0, np.pi):
+        for off in (0.0, 1e-9, -1e-9, 1e-6):
+            outer = rng.uniform(-3, 3, size=2)
+            rows.append(np.array([outer[0], sgn * (end - abs(lam)) + off, outer[1]]))
+    return np.array(rows)
+
+
+def _davenport_inverse_grid():
+    quats = [
+        np.asarray(jaxrot.davenport_to_quat(DAVENPORT_AXES, davenport_angle_grid(o), order=o))
+        for o in ("extrinsic", "intrinsic")
+    ]
+    return np.concatenate([*quats, special_quats(), 2.0 * quats[0][:5]])
+
+
+def _arc_grid():
+    """(u, v) rows: parallel, near parallel (1e-9, 1e-6), antiparallel (exact and 1e-9
+    off), quarter turns, and coordinate directions."""
+    u = random_unit_vectors(6, seed=151)
+    d = random_unit_vectors(6, seed=152)
+    e = np.eye(3)
+    pairs = [
+        (u, u),
+        (u, 3.0 * u),
+        (u, u + 1e-9 * d),
+        (u, u + 1e-6 * d),
+        (u, -u),
+        (u, -2.0 * u),
+        (u, -u + 1e-9 * d),
+        (u, np.cross(u, d)),
+        (e, e),
+        (e, -e),
+        (e, np.roll(e, 1, 0)),
+    ]
+    return np.concatenate([np.concatenate([a, b], -1) for a, b in pairs])
+
+
+def _mrp_grid():
+    """0, tiny, |p| = 1 (half-turns) and just off it, beyond 1 (angles above pi), large."""
+    axes = _axes()
+    size = np.array([0.0, *SMALL, 0.5, 1.0 - 1e-9, 1.0, 1.0 + 1e-9, 2.0, 1e3])
+    return (axes[:, None, :] * size[None, :, None]).reshape(-1, 3)
+
+
+CASES.update(
+    {
+        "mrp": (
+            [("mrp_to_quat", jaxrot.mrp_to_quat), ("mrp_to_matrix", jaxrot.mrp_to_matrix)],
+            _mrp_grid,
+            lambda: 2.0 * _random_rotvecs(N_RANDOM_FD, 153) / 3.0,
+        ),
+        "davenport_forward": (
+            [
+                # The angles only: a finite-difference step in an axis would break the
+                # orthogonality of consecutive axes (NaN by design).
+                (
+                    f"davenport_to_quat.{o}",
+                    lambda x, o=o: jaxrot.davenport_to_quat(1.5 * DAVENPORT_AXES, x, order=o),
+                )
+                for o in ("extrinsic", "intrinsic")
+            ],
+            lambda: np.concatenate(
+                [davenport_angle_grid("extrinsic"), davenport_angle_grid("intrinsic")]
+            ),
+            lambda: random_euler("xyz", N_RANDOM_FD, 154),
+        ),
+        "davenport_inverse": (
+            [
+                (
+                    f"quat_to_davenport.{o}",
+                    lambda q, o=o: jaxrot.quat_to_davenport(q, DAVENPORT_AXES, order=o),
+                )
+                for o in ("extrinsic", "intrinsic")
+            ],
+            _davenport_inverse_grid,
+            lambda: _random_quats_nonunit(N_RANDOM_FD, 155),
+        ),
+        "quat_shortest_arc": (
+            [("quat_shortest_arc", lambda x: jaxrot.quat_shortest_arc(x[:3], x[3:]))],
+            _arc_grid,
+            lambda: np.concatenate(
+                [_random_rotvecs(N_RANDOM_FD, 156), _random_rotvecs(N_RANDOM_FD, 157)], -1
+            ),
+        ),
+    }
+)
 
 
 def _tile_to(x, n):

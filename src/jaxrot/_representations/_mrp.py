@@ -91,13 +91,15 @@ def quat_to_mrp(q: RealArrayLike) -> Float[Array, "*batch 3"]:
 
     so $p = \mathbf r \tan(\theta/4)$ with the rotation angle $\theta \in [0, \pi]$ and
     $|p| \le 1$ (SciPy's `as_mrp`: the shadow set $-p/|p|^2$ is taken for angles above
-    $\pi$), and `mrp_to_quat(quat_to_mrp(q)) == quat_canonicalize(q / |q|)`; `q` and `-q`
-    give the same `p`. At exactly $q_0 = 0$ (a half-turn) the test $q_0 < 0$ fails, as in
-    SciPy, and $p = \mathbf q / |q|$, the unit vector as given: `q` and `-q` then give
-    $p$ and $-p$, the same half-turn. The denominator is $1 + |q_0| \ge 1$, so derivatives
-    are finite everywhere (at $q_0 = 0$ the derivative is the one of the side chosen).
-    Any finite non-zero scale of `q` works; the zero quaternion gives NaN, and so does
-    one with an infinite (or NaN) component.
+    $\pi$); `q` and `-q` give the same `p`, and
+    `mrp_to_quat(quat_to_mrp(q)) == quat_canonicalize(q / |q|)` (up to the sign where
+    $|q_0|$ is of rounding size: there the two may round a half-turn's $w$ to 0 or not,
+    and canonicalise differently). At exactly $q_0 = 0$ (a half-turn) the test $q_0 < 0$
+    fails, as in SciPy, and $p = \mathbf q / |q|$, the unit vector as given: `q` and `-q`
+    then give $p$ and $-p$, the same half-turn. The denominator is $1 + |q_0| \ge 1$, so
+    derivatives are finite everywhere (at $q_0 = 0$ the derivative is the one of the side
+    chosen). Any finite non-zero scale of `q` works; the zero quaternion gives NaN, and so
+    does one with an infinite (or NaN) component.
 
     **Arguments:**
 

@@ -7,8 +7,15 @@ from jaxtyping import Array, Float
 
 from .._numerics._arrays import stack
 from .._numerics._checks import RealArrayLike, broadcast_batch, common_float, float_input
-from .._numerics._safe import guarded, nan_without_direction, safe_sqrt, scale_for_squares
+from .._numerics._safe import (
+    guarded,
+    nan_without_direction,
+    safe_atan2,
+    safe_sqrt,
+    scale_for_squares,
+)
 from .._numerics._tolerances import compute_dtype
+from .._numerics._trig import sincos
 from ._quaternion import _canonical, _normalize
 
 
@@ -46,25 +53,31 @@ def _perpendicular(u):
 def quat_shortest_arc(u: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batch 4"]:
     r"""The canonical quaternion of the smallest rotation taking direction `u` to `v`.
 
-    With $\hat u = u / |u|$, $\hat v = v / |v|$ and the angle
-    $\theta = \angle(\hat u, \hat v) \in [0, \pi]$:
+    With $\hat u = u / |u|$, $\hat v = v / |v|$ and the angle between them
+    $\theta = \operatorname{atan2}(|\hat u \times \hat v|, \hat u \cdot \hat v) \in [0, \pi]$:
 
     $$q \propto \big(1 + \hat u \cdot \hat v,\ \hat u \times \hat v\big), \qquad
-    q = \big(\cos\tfrac\theta2,\ \sin\tfrac\theta2\, \tfrac{\hat u \times \hat v}
-    {|\hat u \times \hat v|}\big),$$
+    q = \Big(\cos\tfrac\theta2,\ \sin\tfrac\theta2\, \frac{\hat u \times \hat v}
+    {|\hat u \times \hat v|}\Big),$$
 
     so `quat_rotate(q, u) == |u| / |v| * v` and the angle of `q` is $\theta$. Computed
-    stably through the bisector $s = \hat u + \hat v$ ($|s| = 2\cos\frac\theta2$):
-    $q = (|s| / 2,\ \hat u \times s / |s|)$, with no cancellation in $1 + \hat u \cdot
-    \hat v$, accurate up to the conditioning of the axis itself (which goes as
-    $1 / \sin\theta$ near antiparallel directions); derivatives are finite near and at
-    parallel directions ($u = v$ gives the identity). Antiparallel input ($\hat u + \hat v$
-    exactly 0): the half-turn $(0, a)$ about
+    stably: the angle from `atan2` (accurate at every angle, with no cancellation in
+    $1 + \hat u \cdot \hat v$); for $\hat u \cdot \hat v > 0$ the vector part is
+    $\hat u \times \hat v / (2\cos\frac\theta2)$, smooth through parallel directions
+    ($u \parallel v$ gives the identity, with finite derivatives there and near it), and
+    otherwise $\sin\frac\theta2$ times the normalised cross product, whose direction is
+    as accurate as the data allow (its condition number grows as $1 / \sin\theta$ near
+    antiparallel directions). The cross product is taken as
+    $\hat u \times (\hat u + \hat v)$, equal to $\hat u \times \hat v$ but
+    perpendicular to $\hat u$ to rounding even where $\hat u + \hat v$ is of rounding
+    size, so that $u$ goes to $v$ there too. Antiparallel input
+    ($\hat u \times (\hat u + \hat v)$ exactly 0 and $\hat u \cdot \hat v \le 0$, e.g.
+    $v = -2u$): the half-turn $(0, a)$ about
     $a = \hat u \times e_k / |\hat u \times e_k|$, $e_k$ the coordinate axis of the
-    smallest $|\hat u_k|$ (the first on ties), canonicalised (first non-zero component
-    of $a$ positive); e.g. $u = e_x$, $v = -e_x$ gives the half-turn about $e_z$. Any
-    finite non-zero lengths work (scaled by powers of two before squaring); a zero,
-    infinite or NaN `u` or `v` gives NaN. For a single pair this is SciPy's
+    smallest $|\hat u_k|$ (the first on ties), canonicalised (first non-zero component of
+    $a$ positive); e.g. $u = e_x$, $v = -e_x$ gives the half-turn about $e_z$. Any finite
+    non-zero lengths work (scaled by powers of two before squaring); a zero, infinite or
+    NaN `u` or `v` gives NaN. For a single pair this is SciPy's
     `Rotation.align_vectors(v, u)`, the shortest rotation.
 
     **Arguments:**
@@ -84,17 +97,24 @@ def quat_shortest_arc(u: RealArrayLike, v: RealArrayLike) -> Float[Array, "*batc
     dtype = u.dtype
     u, v = u.astype(compute_dtype(dtype)), v.astype(compute_dtype(dtype))
     uh, vh = _unit_rows(u), _unit_rows(v)
-    s = stack([a + b for a, b in zip(uh, vh, strict=True)], -1)
-    # |s| ranges down to 0: the bisector's direction scaled by a power of two first.
-    su, s2, _, p_inv = scale_for_squares(s)
-    ok = s2 > 0
-    n = safe_sqrt(s2)
-    sh = tuple(guarded(ok, lambda m, c=c: c / m, n, 0.0) for c in su)
-    w = 0.5 * n * p_inv
-    arc = _cross(uh, sh)
-    # Antiparallel (s exactly 0, and not NaN): a half-turn about a fixed perpendicular.
+    # u x v as u x (u + v): the same vector, but perpendicular to u to rounding also where
+    # u + v is of rounding size (there u x v rounds to a direction that is not).
+    cr = _cross(uh, tuple(a + b for a, b in zip(uh, vh, strict=True)))
+    c = uh[0] * vh[0] + uh[1] * vh[1] + uh[2] * vh[2]
+    # |u x v| = sin(theta) ranges down to 0: scaled by a power of two before squaring.
+    cu, cr2, _, p_inv = scale_for_squares(stack(cr, -1))
+    n = safe_sqrt(cr2)
+    sh, ch = sincos(0.5 * safe_atan2(n * p_inv, c))
+    near = c > 0
+    # cos(theta/2) > 0.7 where near; sin(theta/2) / |u x v| where not (and u x v != 0).
+    k_near = guarded(near, lambda ch: 0.5 / ch, ch, 0.0)
+    ok = cr2 > 0
+    k_far = guarded(ok, lambda n: sh / n, n, 0.0)
+    anti = ~near & (cr2 == 0)
     perp = _perpendicular(uh)
-    anti = s2 == 0
-    vec = [jnp.where(anti, b, a) for a, b in zip(arc, perp, strict=True)]
-    q = stack([w, *vec], -1)
-    return _canonical(_normalize(q)).astype(dtype)
+    vec = [
+        jnp.where(near, k_near * a, jnp.where(anti, e, k_far * b))
+        for a, b, e in zip(cr, cu, perp, strict=True)
+    ]
+    w = jnp.where(anti, 0.0, ch)
+    return _canonical(_normalize(stack([w, *vec], -1))).astype(dtype)
