@@ -180,13 +180,15 @@ def _lock_angles(lam, n, seed):
 
 ORDERS = ("extrinsic", "intrinsic")
 
-# OPEN (h/reps report): under the suite's XLA flags (xla_backend_optimization_level=0,
-# conftest.FAST_XLA_FLAGS), compiled quat_to_davenport gave a middle angle pi/2 off at
-# some gimbal-lock points (a few of 96 here; e.g. extrinsic lock row [3, 4], and xzy at
-# special_quats()[17]); eager calls and XLA's default pipeline give the right angles.
-# Not yet explained; not strict, so that the fix shows as XPASS.
+# OPEN (h/reps report): at gimbal lock, compiled with --xla_backend_optimization_level=0
+# (conftest.FAST_XLA_FLAGS, which the suite sets for all of its programs), a few middle
+# angles come out pi/2 off (e.g. "xzy" at special_quats()[17], extrinsic lock row [3, 4]
+# here): `_numerics._trig.atan2` (the polynomial atan2 on XLA:CPU), as `safe_atan2` in
+# `_euler._proper_angles`, returns a wrong value in these programs. With jnp.arctan2 in
+# its place, or compiled with XLA's default options, all the angles are right. Not
+# strict, so that a fix shows as XPASS.
 LOCK_UNDER_FAST_FLAGS = pytest.mark.xfail(
-    strict=False, reason="wrong middle angle at some lock points at XLA opt level 0 (open)"
+    strict=False, reason="_trig.atan2 wrong at some lock points at XLA backend opt level 0 (open)"
 )
 
 

@@ -187,10 +187,17 @@ def quat_to_davenport(
     flip = lam < 0
     sgn = jnp.where(flip, -1.0, 1.0)
     n2, n12, lam = n2 * sgn[..., None], n12 * sgn[..., None], lam * sgn
-    s, c = sincos(0.5 * lam)
-    turned = _hamilton(jnp.concatenate([c[..., None], s[..., None] * n2], -1), q)
-    w, v = turned[..., 0], turned[..., 1:]
-    first, mid, third = _proper_angles(w, _dot(v, n1), _dot(v, n2), _dot(v, n12), intrinsic, dtype)
+    # q's vector part in the frame (n1, n2, n1 x n2), then q turned by lambda about n2,
+    # (cos(lambda/2), sin(lambda/2) n2) q, written out in that frame: with c, s the cosine
+    # and sine of lambda/2, and (n1 x n2) x n2 = -n1,
+    # (a, b, c, d) = (c w - s p2, c p1 + s p3, c p2 + s w, c p3 - s p1). For Tait-Bryan
+    # axes (lambda = pi/2) this is quat_to_euler's 45-degree turn.
+    w, v = q[..., 0], q[..., 1:]
+    p1, p2, p3 = _dot(v, n1), _dot(v, n2), _dot(v, n12)
+    sl, cl = sincos(0.5 * lam)
+    a, b = cl * w - sl * p2, cl * p1 + sl * p3
+    c, d = cl * p2 + sl * w, cl * p3 - sl * p1
+    first, mid, third = _proper_angles(a, b, c, d, intrinsic, dtype)
     mid = (mid - lam) * sgn
     first, third = wrap_angle(first), wrap_angle(third)
     out = stack([third, mid, first] if intrinsic else [first, mid, third], -1)
