@@ -71,6 +71,7 @@ nav:
       - Elementary rotations and Euler angles: euler.md
       - Axis-angle and rotation vectors: axis_angle.md
       - Quaternions: quaternions.md
+      - MRPs, Davenport angles, shortest arc: mrp_davenport.md
   - Choosing a parameterisation: choosing.md
   - Gradients and gimbal lock: gradients.md
   - Fitting: fitting.md
