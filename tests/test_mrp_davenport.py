@@ -165,6 +165,9 @@ def _random_axes(n, seed):
         "extrinsic": np.arctan2(np.sum(n3 * np.cross(n1, n2), -1), np.sum(n3 * n1, -1)),
         "intrinsic": np.arctan2(np.sum(n1 * np.cross(n3, n2), -1), np.sum(n1 * n3, -1)),
     }
+    # n3 = n1 and n3 = -n1: lambda is 0 and pi (the rounded triple products are taken as 0).
+    for o in lam:
+        lam[o][:2] = 0.0, np.pi
     return axes, lam
 
 
@@ -180,19 +183,26 @@ def _lock_angles(lam, n, seed):
 
 ORDERS = ("extrinsic", "intrinsic")
 
+
 # OPEN (h/reps report): at gimbal lock, compiled with --xla_backend_optimization_level=0
 # (conftest.FAST_XLA_FLAGS, which the suite sets for all of its programs), a few middle
 # angles come out pi/2 off (e.g. "xzy" at special_quats()[17], extrinsic lock row [3, 4]
 # here): `_numerics._trig.atan2` (the polynomial atan2 on XLA:CPU), as `safe_atan2` in
 # `_euler._proper_angles`, returns a wrong value in these programs. With jnp.arctan2 in
-# its place, or compiled with XLA's default options, all the angles are right. Not
-# strict, so that a fix shows as XPASS.
-LOCK_UNDER_FAST_FLAGS = pytest.mark.xfail(
-    strict=False, reason="_trig.atan2 wrong at some lock points at XLA backend opt level 0 (open)"
-)
+# its place, or compiled with XLA's default options, all the angles are right.
 
 
-@LOCK_UNDER_FAST_FLAGS
+def _lock_checks(checks):
+    """Run the gimbal-lock assertions `checks` (callables) last: a failure there is the
+    open issue above, reported as an expected failure (pytest.xfail) naming the assertion;
+    every other assertion of the test has passed by then."""
+    try:
+        for check in checks:
+            check()
+    except AssertionError as err:
+        pytest.xfail(f"open: _trig.atan2 at XLA backend opt level 0: {str(err)[:200]}")
+
+
 def test_davenport_matches_scipy():
     n_axes, n = 12, 60
     axes, lam = _random_axes(n_axes, seed=70)
@@ -230,37 +240,64 @@ def test_davenport_matches_scipy():
         return out
 
     out = {**run(axes, angles, q), **run_lock(axes, locks)}
+    lock_checks = []
     for o in ORDERS:
         for k in range(n_axes):
             sp_q = Rotation.from_davenport(axes[k], o, angles[k]).as_quat()
             assert_quat_close(out[o + ".to_quat"][k], _wxyz(sp_q), TOL, f"{o} from_davenport {k}")
             sp_a = Rotation.from_quat(_xyzw(q[k])).as_davenport(axes[k], o)
-            assert_angles_close(out[o + ".angles"][k], sp_a, TOL, f"{o} as_davenport {k}")
+            # n3 = +-n1 (rows 0, 1): SciPy's lambda has the sign of a rounding error, and
+            # with it the range of its middle angle; jaxrot's is fixed (the round trip and
+            # the ranges below check these rows).
+            if k >= 2:
+                assert_angles_close(out[o + ".angles"][k], sp_a, TOL, f"{o} as_davenport {k}")
             # Gimbal lock: SciPy (warning) and jaxrot (no warning) both set the third angle
             # to 0.
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
                 sp_l = Rotation.from_quat(_xyzw(out[o + ".lock_q"][k])).as_davenport(axes[k], o)
-            assert_angles_close(out[o + ".lock"][k], sp_l, 1e-9, f"{o} as_davenport at lock {k}")
+            if k >= 2:
+                lock_checks.append(
+                    lambda o=o, k=k, sp_l=sp_l: assert_angles_close(
+                        out[o + ".lock"][k], sp_l, 1e-9, f"{o} as_davenport at lock {k}"
+                    )
+                )
         assert_quat_canonical(out[o + ".to_quat"])
         assert_close(out[o + ".round_trip"], out["canonical"], TOL, f"{o} round trip")
         assert_close(out[o + ".short"], out[o + ".angles"], 0.0, f"{o} 'e'/'i'")
         assert_close(out[o + ".degrees"], out[o + ".to_quat"], TOL, f"{o} degrees")
         assert_close(out[o + ".angles_degrees"], np.rad2deg(out[o + ".angles"]), 1e-10, o)
-        # At lock: the third angle is exactly 0, the angles reproduce the rotation.
-        assert_close(np.asarray(out[o + ".lock"])[..., 2], np.zeros((n_axes, 8)), 0.0, o)
-        assert_quat_close(out[o + ".lock_round_trip"], out[o + ".lock_q"], TOL, f"{o} lock trip")
+        # The angles reproduce the rotation at lock too.
+        lock_checks.append(
+            lambda o=o: assert_quat_close(
+                out[o + ".lock_round_trip"], out[o + ".lock_q"], TOL, f"{o} lock trip"
+            )
+        )
         # Ranges: first and third in (-pi, pi], middle in [-lam, pi - lam] (lam >= 0) or
-        # [-pi - lam, -lam] (lam < 0).
-        a = np.concatenate([np.asarray(out[o + ".angles"]), np.asarray(out[o + ".lock"])], 1)
+        # [-pi - lam, -lam] (lam < 0); n3 = n1 (row 0) [0, pi], n3 = -n1 (row 1) [-pi, 0].
+        a = np.asarray(out[o + ".angles"])
         outer = a[..., [0, 2]]
         assert np.all((outer > -np.pi) & (outer <= np.pi)), o
         L = lam[o][:, None]
         lo = np.where(L >= 0, -L, -np.pi - L)
         assert np.all((a[..., 1] >= lo - 1e-15) & (a[..., 1] <= lo + np.pi + 1e-15)), o
+        # At lock the third angle is exactly 0, and the ranges hold.
+        lock_checks.append(
+            lambda o=o, lo=lo: assert_close(
+                np.clip(np.asarray(out[o + ".lock"])[..., 1], lo - 1e-15, lo + np.pi + 1e-15),
+                np.asarray(out[o + ".lock"])[..., 1],
+                0.0,
+                f"{o}: middle angle at lock in range",
+            )
+        )
+        lock_checks.append(
+            lambda o=o: assert_close(
+                np.asarray(out[o + ".lock"])[..., 2], np.zeros((n_axes, 8)), 0.0, o
+            )
+        )
+    _lock_checks(lock_checks)
 
 
-@LOCK_UNDER_FAST_FLAGS
 def test_davenport_with_coordinate_axes_is_euler():
     """All 24 conventions in one program: the Euler letters as axes."""
     e = np.eye(3)
@@ -303,15 +340,21 @@ def test_davenport_with_coordinate_axes_is_euler():
         return out
 
     out = run(angles, q, q_lock)
+    lock_checks = []
+    n_rand = 200  # the rows of random quaternions; special_quats (lock included) follow
     for s in EULER_SEQS:
         dq, eq, da, ea, dl, el = (np.asarray(x) for x in out[s])
         assert_quat_close(dq, eq, TOL, f"{s}: davenport_to_quat vs euler_to_quat")
-        assert_angles_close(da, ea, 1e-11, f"{s}: quat_to_davenport vs quat_to_euler")
-        # The ranges agree too (not only modulo 2 pi), and so does the lock rule.
-        assert_close(da[:, 1], ea[:, 1], 1e-11, f"{s}: middle angle")
-        assert_close(dl[:, 2], np.zeros(len(dl)), 0.0, f"{s}: third angle 0 at lock")
+        assert_angles_close(da[:n_rand], ea[:n_rand], 1e-11, f"{s}: quat_to_davenport")
+        # The ranges agree too (not only modulo 2 pi).
+        assert_close(da[:n_rand, 1], ea[:n_rand, 1], 1e-11, f"{s}: middle angle")
         assert_close(el[:, 2], np.zeros(len(el)), 0.0, f"{s}: euler third angle 0 at lock")
-        assert_angles_close(dl, el, 1e-11, f"{s}: at lock")
+        lock_checks += [
+            lambda da=da, ea=ea, s=s: assert_angles_close(da, ea, 1e-11, f"{s}: special"),
+            lambda dl=dl, s=s: assert_close(dl[:, 2], np.zeros(len(dl)), 0.0, f"{s}: lock"),
+            lambda dl=dl, el=el, s=s: assert_angles_close(dl, el, 1e-11, f"{s}: at lock"),
+        ]
+    _lock_checks(lock_checks)
 
 
 def test_davenport_bad_axes_and_options():

@@ -16,7 +16,7 @@ from .._numerics._checks import (
     float_input,
 )
 from .._numerics._safe import nan_without_direction, safe_atan2, scale_for_squares, wrap_angle
-from .._numerics._tolerances import compute_dtype, default_atol
+from .._numerics._tolerances import compute_dtype, default_atol, eps
 from .._numerics._trig import sincos
 from ._euler import _proper_angles
 from ._quaternion import _canonical, _hamilton, _normalize
@@ -139,7 +139,10 @@ def quat_to_davenport(
     the first and third angles lie in $(-\pi, \pi]$ and the middle one in
     $[-\lambda, \pi - \lambda]$ for $\lambda \ge 0$, in $[-\pi - \lambda, -\lambda]$
     for $\lambda < 0$ (Tait–Bryan axes: $|\lambda| = \pi/2$, $[-\pi/2, \pi/2]$; proper
-    Euler axes: $\lambda = 0$, $[0, \pi]$).
+    Euler axes: $\lambda = 0$, $[0, \pi]$). Where $n_3 = \pm n_1$ the triple product
+    $n_3 \cdot (n_1 \times n_2)$, 0 in exact arithmetic, is taken as 0 within
+    $4\varepsilon$, so the range is $[0, \pi]$ ($n_3 = n_1$) or $[-\pi, 0]$
+    ($n_3 = -n_1$) and not one chosen by the sign of a rounding error (SciPy's).
 
     At gimbal lock (the middle angle within 10 ulp of the ends of its range, where the
     first and third axes align), as [`jaxrot.quat_to_euler`][] and SciPy, **the third
@@ -182,7 +185,12 @@ def quat_to_davenport(
         # An intrinsic sequence is the reversed extrinsic one.
         n1, n3 = n3, n1
     n12 = _cross(n1, n2)
-    lam = safe_atan2(_dot(n3, n12), _dot(n3, n1))
+    # n3 . (n1 x n2) is 0 for n3 = +-n1, but rounds to +-eps: taken as 0 within 4 eps, so
+    # that such axes get the proper-Euler range ([0, pi], or [-pi, 0] for n3 = -n1) rather
+    # than one picked by the sign of a rounding error.
+    sin_lam = _dot(n3, n12)
+    sin_lam = jnp.where(jnp.abs(sin_lam) <= 4.0 * eps(dtype), 0.0, sin_lam)
+    lam = safe_atan2(sin_lam, _dot(n3, n1))
     # For lambda < 0 the same angles about -n2 (the middle angle changes sign below).
     flip = lam < 0
     sgn = jnp.where(flip, -1.0, 1.0)
