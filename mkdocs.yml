@@ -74,6 +74,7 @@ nav:
       - Rotation groups and symmetry: groups.md
       - MRPs, Davenport angles, shortest arc: mrp_davenport.md
   - Rotation objects (SciPy's interface): rotation.md
+  - Coming from SciPy: scipy.md
   - Choosing a parameterisation: choosing.md
   - Gradients and gimbal lock: gradients.md
   - Fitting: fitting.md

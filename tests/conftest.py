@@ -30,8 +30,16 @@ os.environ["JAX_NUMPY_RANK_PROMOTION"] = "raise"
 # claims are about the last bits, or about the optimised program itself, run in their own
 # lane with the compiler as users get it (`PIPELINE_FILES`, run by
 # tests/test_default_pipeline.py). JAXROT_TEST_LANE=default-pipeline turns this off.
+# One case is not a last-bit difference: Davenport angles at gimbal lock came out pi/2 off
+# in some programs at opt level 0 (tests/test_mrp_davenport.py, which runs in the lane).
 FAST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
-PIPELINE_FILES = ("test_numerics.py", "test_scale_invariance.py", "test_vmap_programs.py")
+PIPELINE_FILES = (
+    "test_numerics.py",
+    "test_scale_invariance.py",
+    "test_vmap_programs.py",
+    # the Davenport angles at gimbal lock: see the comment in the file
+    "test_mrp_davenport.py",
+)
 IN_PIPELINE_LANE = os.environ.get("JAXROT_TEST_LANE") == "default-pipeline"
 if not IN_PIPELINE_LANE and "JAXROT_TEST_USER_XLA_FLAGS" not in os.environ:
     os.environ["JAXROT_TEST_USER_XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "")

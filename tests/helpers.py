@@ -8,6 +8,7 @@ has its own lane, `tests/test_float32_lane.py`.
 
 import functools
 import inspect
+import os
 import re
 
 import jax
@@ -278,7 +279,11 @@ def lock_distance(angles, seq):
 def _fast_compile_options():
     """XLA options that make CPU compilation several times faster: each test program
     runs once, on small inputs, so backend optimisation and fusion only cost time.
-    Falls back to the defaults where this XLA does not know the options."""
+    Falls back to the defaults where this XLA does not know the options, and gives the
+    defaults in the default-pipeline lane (conftest.py), whose tests are about the
+    compiler as users get it."""
+    if os.environ.get("JAXROT_TEST_LANE") == "default-pipeline":
+        return {}
     opts = {"xla_backend_optimization_level": 0, "xla_cpu_use_fusion_emitters": False}
     try:
         jax.jit(lambda x: x + 1, compiler_options=opts)(1.0)

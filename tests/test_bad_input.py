@@ -416,6 +416,7 @@ FLAG_CASES = [
     ("fit_rotation", (P, P), "with_translation"),
     ("fit_rotation", (P, P), "with_scale"),
     ("align_vectors", (P, P), "return_sensitivity"),
+    ("quat_reduce", (V4,), "return_indices"),
 ]
 FLAG_NOT_YET_APPLIED: set[str] = set()
 # Functions whose annotations reject NumPy scalars (`np.bool_`, `np.float32`) that

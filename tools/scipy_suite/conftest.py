@@ -8,9 +8,9 @@ they pass arguments through (unwrapping adapters into jaxrot objects) and conver
 JAX arrays to NumPy arrays on the way out, because SciPy's assertions (`xp_assert_close`
 and friends) check that the actual and the expected array come from the same namespace.
 
-A class that jaxrot does not have yet (every class, in the runner's control run) is replaced by a placeholder that raises
-`NotImplementedError` on any use, so that its tests fail (and are counted) instead of
-silently testing SciPy's own class.
+A class that jaxrot does not have yet (every class, in the runner's control run) is
+replaced by a placeholder that raises `NotImplementedError` on any use, so that its tests
+fail (and are counted) instead of silently testing SciPy's own class.
 """
 
 from __future__ import annotations
@@ -166,7 +166,7 @@ class _Adapter(metaclass=_AdapterMeta):
 # SciPy's tests mark each test with the array backends its functions support, looked up
 # by SciPy's function objects; on the NumPy backend alone the marks do nothing.
 _array_api.make_xp_pytest_marks = lambda *funcs, **kwargs: []
-_array_api.make_xp_test_case = lambda *funcs, **kwargs: (lambda test: test)
+_array_api.make_xp_test_case = lambda *funcs, **kwargs: lambda test: test
 
 ADAPTERS = {name: type(name, (_Adapter,), {"_name": name}) for name in NAMES}
 for _name, _adapter in ADAPTERS.items():

@@ -93,7 +93,15 @@ def run(work: pathlib.Path, extra: list[str], *, control: bool) -> dict[str, str
     env["JAXROT_SCIPY_SUITE_CONTROL"] = "1" if control else "0"
     junit = work / ("junit_control.xml" if control else "junit.xml")
     cmd = [sys.executable, "-m", "pytest", "-p", "scipy.conftest", "-p", "no:cacheprovider"]
-    cmd += ["-q", "-W", "ignore", "--continue-on-collection-errors", f"--junitxml={junit}", *extra, *FILES]
+    cmd += [
+        "-q",
+        "-W",
+        "ignore",
+        "--continue-on-collection-errors",
+        f"--junitxml={junit}",
+        *extra,
+        *FILES,
+    ]
     proc = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True)
     if not junit.exists():
         sys.stdout.write(proc.stdout[-5000:] + proc.stderr[-5000:])
