@@ -23,6 +23,12 @@ from .helpers import assert_angles_close, assert_close, assert_quat_canonical, f
 EULER = ("xyz", "ZXZ")  # as_euler, compared away from gimbal lock
 FROM_EULER = ("ZXZ", "y", "XZ")  # from_euler, 1 to 3 axes
 POWERS = (-1.5,)  # traced exponents; 2.5 is a concrete one
+# Davenport axes: the rows of a fixed rotation (orthogonal, not coordinate axes), and
+# (n1, n2, n3) with n3 neither n1 nor orthogonal to it; the number of axes used per order.
+_AX = SciPyRotation.from_rotvec([0.4, -0.7, 1.1]).as_matrix()
+DAV_AXES = np.stack([_AX[0], _AX[1], np.cos(0.8) * _AX[0] + np.sin(0.8) * _AX[2]])
+DAVENPORT = (("e", 3), ("intrinsic", 2), ("i", 1))
+GROUPS = (("O", None), (None, "D3"))  # reduce(left, right)
 
 
 def _inputs(shape, seed=0):
@@ -40,6 +46,8 @@ def _inputs(shape, seed=0):
         "w": rng.uniform(0.1, 1.0, size=shape),
         "n": np.array(POWERS),
         "eps": 1e-9 * rng.normal(size=shape + (3,)),
+        "va": rng.normal(size=(6, 3)),  # align_vectors: one problem of 6 pairs
+        "vb": rng.normal(size=(6, 3)),
     }
 
 
@@ -85,6 +93,27 @@ def _program(inp):
     if len(inp["w"].shape) == 4:
         out["mean_axis0"] = p.mean(axis=0).as_quat()
         out["mean_axes"] = p.mean(inp["w"], axis=(0, 2)).as_quat()
+    out["from_mrp"] = Rotation.from_mrp(inp["v"]).as_quat()  # |p| > 1 too
+    out["as_mrp"] = p.as_mrp()
+    for order, k in DAVENPORT:
+        a = inp["a"][..., :k]
+        out[f"from_dav_{order}"] = Rotation.from_davenport(DAV_AXES[:k], order, a).as_quat()
+        out[f"as_dav_{order}"] = p.as_davenport(DAV_AXES, order)
+    out["from_dav_deg"] = Rotation.from_davenport(
+        DAV_AXES[0], "e", 50.0 * inp["a"][..., :1], degrees=True
+    ).as_quat()
+    for left, right in GROUPS:
+        g = [None if x is None else Rotation.create_group(x) for x in (left, right)]
+        red, i, j = p.reduce(*g, return_indices=True)
+        out[f"reduce_{left}_{right}"] = red.as_quat()
+        out[f"reduce_idx_{left}_{right}"] = i if j is None else j
+    if not inp["w"].shape:
+        rot, rssd, sens = Rotation.align_vectors(
+            inp["va"], inp["vb"], inp["w"] + inp["va"][:, 0] ** 2, True
+        )
+        out["align"], out["align_rssd"], out["align_sens"] = rot.as_quat(), rssd, sens
+        rot1, rssd1 = Rotation.align_vectors(inp["va"][0], inp["vb"][0])
+        out["align_1"], out["align_1_rssd"] = rot1.as_quat(), rssd1
     # The identities with the function layer.
     u = inp["q"] / jnp.linalg.norm(inp["q"], axis=-1, keepdims=True)
     out["id_quat"] = Rotation.from_quat(u, scalar_first=True).as_quat(scalar_first=True)
@@ -155,8 +184,34 @@ def test_agrees_with_scipy(results):
         if len(shape) == 4:
             want["mean_axis0"] = _sp_quat(p.mean(axis=0))
             want["mean_axes"] = _sp_quat(p.mean(inp["w"], axis=(0, 2)))
+        want["from_mrp"] = _sp_quat(S.from_mrp(inp["v"]))
+        want["as_mrp"] = p.as_mrp()
+        for order, k in DAVENPORT:
+            a = inp["a"][..., :k]
+            want[f"from_dav_{order}"] = _sp_quat(S.from_davenport(DAV_AXES[:k], order, a))
+        want["from_dav_deg"] = _sp_quat(
+            S.from_davenport(DAV_AXES[0], "e", 50.0 * inp["a"][..., :1], degrees=True)
+        )
+        for left, right in GROUPS:
+            g = [None if x is None else S.create_group(x) for x in (left, right)]
+            # SciPy's ND reduce fails (its NumPy ND path): the flat batch, reshaped.
+            flat = p if len(shape) < 2 else S.from_quat(inp["q"].reshape(-1, 4))
+            red, i, j = flat.reduce(*g, return_indices=True)
+            idx = i if j is None else j  # shape (1,) for a single rotation
+            want[f"reduce_{left}_{right}"] = _sp_quat(red).reshape(shape + (4,))
+            want[f"reduce_idx_{left}_{right}"] = idx if not shape else idx.reshape(shape)
+        if not shape:
+            w = inp["w"] + inp["va"][:, 0] ** 2
+            rot, rssd, sens = S.align_vectors(inp["va"], inp["vb"], w, True)
+            want.update(align=_sp_quat(rot), align_rssd=rssd, align_sens=sens)
+            rot1, rssd1 = S.align_vectors(inp["va"][0], inp["vb"][0])
+            want.update(align_1=_sp_quat(rot1), align_1_rssd=rssd1)
         for key, value in want.items():
+            assert np.shape(out[key]) == np.shape(value), f"{ctx}: {key}"
             assert_close(out[key], value, 1e-12, f"{ctx}: {key}")
+        for order, _ in DAVENPORT:
+            want_dav = p.as_davenport(DAV_AXES, order)
+            assert_angles_close(out[f"as_dav_{order}"], want_dav, 1e-12, f"{ctx}: {order}")
         e = S.from_euler("xyz", inp["a"])
         for seq in EULER:
             assert_angles_close(out[f"as_euler_{seq}"], e.as_euler(seq), 1e-12, f"{ctx}: {seq}")
@@ -302,6 +357,23 @@ def test_single_and_stacked_semantics():
         (Rotation.from_euler("x", [[0.3]]), S.from_euler("x", [[0.3]])),
         (Rotation.from_quat(q).mean(), S.from_quat(q).mean()),
         (Rotation.identity(1), S.identity(1)),
+        (Rotation.from_mrp(q[0, :3]), S.from_mrp(q[0, :3])),
+        (Rotation.from_davenport([0, 0, 1], "e", 0.3), S.from_davenport([0, 0, 1], "e", 0.3)),
+        (
+            Rotation.from_davenport([[0, 0, 1]], "e", [0.3]),
+            S.from_davenport([[0, 0, 1]], "e", [0.3]),
+        ),
+        (
+            Rotation.from_davenport([0, 0, 1], "e", [[0.3]]),
+            S.from_davenport([0, 0, 1], "e", [[0.3]]),
+        ),
+        (
+            Rotation.from_davenport(np.eye(3), "i", q[:2, :3]),
+            S.from_davenport(np.eye(3), "i", q[:2, :3]),
+        ),
+        (Rotation.align_vectors(q[:, :3], q[:, 1:])[0], S.align_vectors(q[:, :3], q[:, 1:])[0]),
+        (Rotation.align_vectors(q[0, :3], q[0, 1:])[0], S.align_vectors(q[0, :3], q[0, 1:])[0]),
+        (Rotation.create_group("C1"), S.create_group("C1")),
     ]
     for ours, theirs in cases:
         assert ours.single == theirs.single and ours.shape == theirs.shape, theirs
@@ -355,6 +427,33 @@ def test_bad_values_raise_when_concrete_and_give_nan_when_traced():
     r = Rotation.random(3, rng=0)
     with pytest.raises(ValueError, match="non-negative"):
         r.mean(np.array([1.0, -1.0, 1.0]))
+    skew = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 1.0], [1.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="must be orthogonal"):
+        Rotation.from_davenport(skew, "e", np.zeros(3))
+    with pytest.raises(ValueError, match="must be orthogonal"):
+        r.as_davenport(skew, "e")
+    a, b = np.eye(3), np.eye(3)[::-1]
+    for args, pattern in [
+        ((a, b, [1.0, -1.0, 1.0]), "may not contain negative"),
+        ((a, b, [np.inf, np.inf, 1.0]), "Only one infinite weight"),
+        ((np.zeros(3), b[0]), "zero length primary"),
+        ((a, b, [np.inf, 1.0, 1.0], True), "Cannot return sensitivity"),
+    ]:
+        with pytest.raises(ValueError, match=pattern):
+            Rotation.align_vectors(*args)
+    for group, axis in [(1, "Z"), ("C2", 0)]:
+        with pytest.raises(ValueError, match="must be a string|`axis` must be one of"):
+            Rotation.create_group(group, axis)
+
+    def traced_new(axes, w):
+        return (
+            Rotation.from_davenport(axes, "e", np.zeros(3)).wxyz,
+            r.as_davenport(axes, "e"),
+            Rotation.align_vectors(a, b, w)[0].wxyz,
+        )
+
+    for value in fast_jit(traced_new)(skew, np.array([1.0, -1.0, 1.0])):
+        assert np.all(np.isnan(value))
 
     def traced(q, M, w):
         return (
@@ -410,6 +509,26 @@ def test_structural_errors_name_method_argument_and_shapes():
         (lambda: r.mean(axis=1), r"Rotation.mean: axis"),
         (lambda: r.mean(np.ones(2)), r"Rotation.mean: batch shapes do not broadcast"),
         (lambda: Rotation.identity(2, shape=(2,)), r"Only one of `num` or `shape`"),
+        (
+            lambda: Rotation.from_mrp(np.ones(2)),
+            r"Rotation.from_mrp: argument `mrp` must have shape \(\.\.\., 3\), got \(2,\)",
+        ),
+        (
+            lambda: Rotation.from_davenport(np.eye(4)[:, :3], "e", np.ones(4)),
+            r"Rotation.from_davenport: argument `axes` must have shape \(3,\) or "
+            r"\(\.\.\., k, 3\) with k 1 to 3, got \(4, 3\)",
+        ),
+        (
+            lambda: Rotation.from_davenport(np.eye(3)[:2], "e", np.ones(3)),
+            r"Rotation.from_davenport: argument `angles` must have shape \(\.\.\., 2\)"
+            r".*got \(3,\)",
+        ),
+        (lambda: Rotation.from_davenport(np.eye(3), "E", np.ones(3)), r"order should be"),
+        (
+            lambda: r.as_davenport(np.eye(3)[:2], "e"),
+            r"Rotation.as_davenport: argument `axes` must have shape \(\.\.\., 3, 3\)",
+        ),
+        (lambda: Rotation.align_vectors(np.ones((2, 3)), np.ones((3, 3))), r"align_vectors"),
     ]
     for call, pattern in cases:
         with pytest.raises(ValueError, match=pattern):
@@ -428,5 +547,12 @@ def test_warnings_as_scipy():
         warnings.simplefilter("error")
         locked.as_euler("xyz", suppress_warnings=True)
         fast_jit(lambda r: r.as_euler("xyz"))(locked)  # traced: no warning, no error
+    zxz = np.eye(3)[[2, 0, 2]]
+    with pytest.warns(UserWarning, match="Gimbal lock"):
+        Rotation.from_euler("zxz", [0.3, 0.0, 0.2]).as_davenport(zxz, "e")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Rotation.from_euler("zxz", [0.3, 0.0, 0.2]).as_davenport(zxz, "e", suppress_warnings=True)
+        Rotation.from_euler("zxz", [0.3, 0.1, 0.2]).as_davenport(zxz, "e")
     with pytest.warns(UserWarning, match="atol must be set"):
         locked.approx_equal(locked, degrees=True)

@@ -14,9 +14,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from .._fitting._align import align_vectors as _align_vectors
 from .._numerics._checks import (
     Flag,
     RealArrayLike,
+    _fmt_shape,
     check_broadcast,
     check_flag,
     check_tolerance,
@@ -25,13 +27,16 @@ from .._numerics._checks import (
     radians_input,
 )
 from .._representations._axis_angle import quat_to_rotvec, rotvec_to_quat
+from .._representations._davenport import davenport_to_quat, quat_to_davenport
 from .._representations._euler import (
     euler_is_gimbal_locked,
     euler_to_quat,
     parse_seq,
     quat_to_euler,
 )
+from .._representations._groups import quat_group, quat_reduce
 from .._representations._linalg import project_to_rotation
+from .._representations._mrp import mrp_to_quat, quat_to_mrp
 from .._representations._quaternion import (
     matrix_to_quat,
     quat_canonicalize,
@@ -107,6 +112,47 @@ def _check_euler_seq(fn: str, seq) -> str:
     return seq
 
 
+def _check_order(fn: str, order) -> str:
+    # SciPy's check and message (before the function layer's, which words it otherwise).
+    if not isinstance(order, str) or order not in ("e", "extrinsic", "i", "intrinsic"):
+        raise ValueError(
+            f"{fn}: order should be 'e'/'extrinsic' for extrinsic sequences or "
+            f"'i'/'intrinsic' for intrinsic sequences, got {order!r}"
+        )
+    return order
+
+
+def _raise_if_not_orthogonal(fn: str, out, axes, *others):
+    """SciPy's `ValueError` for concrete input where the function layer gave NaN for
+    finite, non-zero axes: only their orthogonality test can have failed there (a zero
+    axis gives NaN in SciPy too, without raising)."""
+    if not _concrete(out, axes, *others):
+        return
+    nan = np.isnan(np.asarray(out))
+    if not nan.any():
+        return
+    ax = np.asarray(axes)
+    finite = all(np.all(np.isfinite(np.asarray(x))) for x in (ax, *others))
+    if finite and np.all(np.any(ax != 0, axis=-1)):
+        raise ValueError(f"{fn}: Consecutive axes must be orthogonal.")
+
+
+def _davenport_locked(angles, axes, intrinsic: bool, degrees: bool) -> bool:
+    """Whether concrete Davenport angles are at gimbal lock by SciPy's test: the middle
+    angle plus lambda (the angle between the first and third axes about the second,
+    quat_to_davenport's offset) within 1e-7 of 0 or pi. NumPy, for the warning only."""
+    a = np.asarray(angles, dtype=np.float64)
+    ax = np.asarray(axes, dtype=np.float64)
+    ax = ax / np.linalg.norm(ax, axis=-1, keepdims=True)
+    n1, n2, n3 = ax[..., 0, :], ax[..., 1, :], ax[..., 2, :]
+    if intrinsic:
+        n1, n3 = n3, n1
+    lam = np.arctan2(np.sum(n3 * np.cross(n1, n2), -1), np.sum(n3 * n1, -1))
+    mid = np.deg2rad(a[..., 1]) if degrees else a[..., 1]
+    d = np.mod(mid + lam, np.pi)
+    return bool(np.any(np.minimum(d, np.pi - d) <= _GIMBAL_WARN_ATOL))
+
+
 def _index(indexer):
     """SciPy's `quat[indexer, ...]` as a JAX index: lists and tuples are index arrays."""
     if isinstance(indexer, (list, tuple)):
@@ -151,8 +197,10 @@ class Rotation(eqx.Module):
     equals `from_quat`; `normalize=False` trusts unit input and only picks the canonical
     sign; `copy` has no effect (JAX arrays are immutable). `r[i] = p` rebinds
     `r.wxyz` to `r.wxyz.at[i].set(p.wxyz)`: no array is mutated, and other references to
-    the old array keep it. Not here yet: `from_mrp`/`as_mrp`,
-    `from_davenport`/`as_davenport`, `create_group`, `reduce`, `align_vectors`.
+    the old array keep it. `reduce` returns canonical quaternions and
+    `create_group` canonical elements (SciPy's may have the other sign); shape errors
+    (e.g. in `from_davenport`, `align_vectors`) are jaxrot's messages, not SciPy's;
+    `align_vectors` also takes batches of problems, shape `(..., N, 3)`.
     """
 
     wxyz: Float[Array, "*batch 4"]
@@ -302,6 +350,82 @@ class Rotation(eqx.Module):
         return cls._new(euler_to_quat(a, seq3))
 
     @classmethod
+    def from_mrp(cls, mrp: RealArrayLike) -> Rotation:
+        r"""Initialise from modified Rodrigues parameters $p = u \tan(\theta/4)$.
+
+        `Rotation.from_mrp(p).wxyz == mrp_to_quat(p)`.
+
+        **Arguments:**
+
+        - `mrp`: shape `(..., 3)`.
+
+        **Returns:**
+
+        A `Rotation` of shape `mrp.shape[:-1]`.
+        """
+        return cls._new(mrp_to_quat(float_input("Rotation.from_mrp", "mrp", mrp, (3,))))
+
+    @classmethod
+    def from_davenport(
+        cls, axes: RealArrayLike, order: str, angles: RealArrayLike, degrees: Flag = False
+    ) -> Rotation:
+        r"""Initialise from Davenport angles: rotations about 1 to 3 given axes, consecutive
+        axes orthogonal (SciPy's argument order and shapes).
+
+        `Rotation.from_davenport(n, order, a).wxyz == davenport_to_quat(n, a, order=order)`
+        for 3 axes; fewer axes are the same rotation with the missing angles 0 (one axis:
+        `from_rotvec(a * n / |n|)`).
+
+        **Arguments:**
+
+        - `axes`: one axis, shape `(3,)`, or `(..., k, 3)` with `k` from 1 to 3 (rows).
+        - `order`: `"e"`/`"extrinsic"` (fixed axes) or `"i"`/`"intrinsic"`.
+        - `angles`: shape `(..., k)`; a scalar for one axis. Batches broadcast.
+        - `degrees`: whether the angles are in degrees.
+
+        Non-orthogonal consecutive axes raise `ValueError` (concrete) or give NaN (traced).
+
+        **Returns:**
+
+        A `Rotation` of shape `broadcast(axes.shape[:-2], angles.shape[:-1])` (after
+        `axes` of shape `(3,)` is read as `(1, 3)` and a scalar angle as `(1,)`).
+        """
+        fn = "Rotation.from_davenport"
+        order = _check_order(fn, order)
+        ax = float_input(fn, "axes", axes)
+        a = radians_input(fn, "angles", angles, degrees=degrees)
+        if ax.ndim == 1:
+            ax = ax[None]
+        if ax.ndim < 2 or ax.shape[-1] != 3 or not 1 <= ax.shape[-2] <= 3:
+            raise ValueError(
+                f"{fn}: argument `axes` must have shape (3,) or (..., k, 3) with k 1 to 3, "
+                f"got {_fmt_shape(np.shape(axes))}"
+            )
+        k = ax.shape[-2]
+        if a.ndim == 0:
+            a = a[None]
+        if a.shape[-1] != k:
+            raise ValueError(
+                f"{fn}: argument `angles` must have shape (..., {k}) for {k} axes, got "
+                f"{_fmt_shape(a.shape)}"
+            )
+        batch = check_broadcast(fn, ("axes", "angles"), ax.shape[:-2], a.shape[:-1])
+        ax, a = common_float(ax, a)
+        if k == 1:
+            # One rotation about n / |n| (quat_normalize of (0, n): NaN for n = 0, as SciPy).
+            u = quat_normalize(jnp.concatenate([jnp.zeros_like(ax[..., :1]), ax], -1))
+            u = jnp.broadcast_to(u[..., 0, 1:], batch + (3,))
+            q = rotvec_to_quat(jnp.broadcast_to(a, batch + (1,)) * u)
+        else:
+            if k == 2:
+                # The third axis the first again (orthogonal to the second), angle 0.
+                ax = jnp.concatenate([ax, ax[..., :1, :]], -2)
+                a = jnp.concatenate([a, jnp.zeros_like(a[..., :1])], -1)
+            q = davenport_to_quat(ax, a, order=order)
+        _raise_if_not_orthogonal(fn, q, ax, a)
+        return cls._new(q)
+
+    @classmethod
     def identity(
         cls, num: int | None = None, *, shape: int | tuple[int, ...] | None = None
     ) -> Rotation:
@@ -350,6 +474,89 @@ class Rotation(eqx.Module):
             return cls._new(quat_random(rng, batch))
         sample = np.random.default_rng(rng).normal(size=batch + (4,))
         return cls.from_quat(sample)
+
+    @classmethod
+    def create_group(cls, group: object, axis: object = "Z") -> Rotation:
+        r"""A finite rotation group, SciPy's elements in SciPy's order, canonical:
+        `Rotation.create_group(g, axis).wxyz == quat_group(g, axis=axis)`.
+
+        **Arguments:**
+
+        - `group`: `"I"`, `"O"`, `"T"`, `"Cn"` or `"Dn"` (`n` a positive integer); a
+          non-string raises `ValueError`, as SciPy (hence the annotation `object`).
+        - `axis`: the axis of `Cn` and `Dn`, `"X"`, `"Y"` or `"Z"` (or lowercase); a
+          non-string raises `ValueError`.
+
+        **Returns:**
+
+        A stacked `Rotation` of shape `(|G|,)`.
+        """
+        fn = "Rotation.create_group"
+        # SciPy's checks, before quat_group's annotations could reject the type first.
+        if not isinstance(group, str):
+            raise ValueError(f"{fn}: `group` argument must be a string, got {group!r}")
+        if not isinstance(axis, str):
+            raise ValueError(f"{fn}: `axis` must be one of 'X', 'Y', 'Z', got {axis!r}")
+        return cls._new(quat_group(group, axis=axis))
+
+    @classmethod
+    def align_vectors(
+        cls,
+        a: RealArrayLike,
+        b: RealArrayLike,
+        weights: RealArrayLike | None = None,
+        return_sensitivity: Flag = False,
+    ):
+        r"""The rotation that best aligns vectors `b` onto `a` (Wahba's problem), SciPy's
+        special cases included: `Rotation.align_vectors(a, b)[0].wxyz ==
+        align_vectors(a, b)[0]`, so `rot.apply(b[i]) ≈ a[i]`.
+
+        **Arguments:**
+
+        - `a`, `b`: shape `(N, 3)` (or `(3,)`, one pair); also `(..., N, 3)`, a batch of
+          problems (SciPy's NumPy backend raises there).
+        - `weights`: non-negative, shape `(..., N)`; at most one `inf` (its pair aligned
+          exactly).
+        - `return_sensitivity`: also return the sensitivity matrix (not for one pair nor
+          with an infinite weight).
+
+        Where SciPy raises on a value (a negative weight, two infinite weights, a zero
+        primary vector), `ValueError` for concrete input, NaN when traced.
+
+        **Returns:**
+
+        `(rotation, rssd)` or `(rotation, rssd, sensitivity)`: a single rotation for one
+        problem, the rssd of shape `()` and the sensitivity `(3, 3)` (batches prepend).
+        """
+        fn = "Rotation.align_vectors"
+        flag = check_flag(fn, "return_sensitivity", return_sensitivity)
+        concrete = _concrete(a, b, weights)
+        if concrete:
+            # SciPy's value errors, with its messages, before the function layer's NaN.
+            an, bn = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+            w = None if weights is None else np.asarray(weights, dtype=np.float64)
+            n_pairs = an.shape[-2] if an.ndim >= 2 else 1
+            n_inf = 0 if w is None else int(np.max(np.sum(np.isposinf(w), axis=-1), initial=0))
+            if flag and (n_pairs == 1 or n_inf > 0):
+                raise ValueError(
+                    f"{fn}: Cannot return sensitivity matrix with an infinite weight or one "
+                    "vector pair"
+                )
+            if w is not None and np.any(w < 0):
+                raise ValueError(f"{fn}: `weights` may not contain negative values")
+            if n_inf > 1:
+                raise ValueError(f"{fn}: Only one infinite weight is allowed")
+        out = _align_vectors(a, b, weights, return_sensitivity=flag)
+        if concrete and np.any(np.isnan(np.asarray(out[0]))):
+            an, bn = np.atleast_2d(an), np.atleast_2d(bn)
+            if n_pairs == 1:
+                primary = np.ones(an.shape[:-1], bool)
+            else:
+                primary = np.isposinf(w) if w is not None else np.zeros(an.shape[:-1], bool)
+            zero = ~np.any(an != 0, axis=-1) | ~np.any(bn != 0, axis=-1)
+            if np.any(primary & zero):
+                raise ValueError(f"{fn}: Cannot align zero length primary vectors")
+        return (cls._new(out[0]), *out[1:])
 
     @classmethod
     def concatenate(cls, rotations: Rotation | Iterable[Rotation]) -> Rotation:
@@ -451,6 +658,61 @@ class Rotation(eqx.Module):
         if not suppress and _concrete(angles):
             locked = euler_is_gimbal_locked(angles, seq, atol=_GIMBAL_WARN_ATOL, degrees=degrees)
             if np.any(np.asarray(locked)):
+                warnings.warn(
+                    "Gimbal lock detected. Setting third angle to zero since it is not "
+                    "possible to uniquely determine all angles.",
+                    stacklevel=2,
+                )
+        return angles
+
+    def as_mrp(self) -> Float[Array, "*batch 3"]:
+        r"""Represent as modified Rodrigues parameters, $|p| \le 1$ (angles in
+        $[0, \pi]$): `r.as_mrp() == quat_to_mrp(r.wxyz)`.
+
+        **Returns:**
+
+        Shape `(*r.shape, 3)`.
+        """
+        return quat_to_mrp(self.wxyz)
+
+    def as_davenport(
+        self,
+        axes: RealArrayLike,
+        order: str,
+        degrees: Flag = False,
+        *,
+        suppress_warnings: Flag = False,
+    ) -> Float[Array, "*batch 3"]:
+        r"""Represent as Davenport angles about three given axes:
+        `r.as_davenport(n, order) == quat_to_davenport(r.wxyz, n, order=order)`.
+
+        At gimbal lock the third angle is set to 0, as in SciPy; for concrete input a
+        `UserWarning` says so (the middle angle within $10^{-7}$ rad of the ends of its
+        range, SciPy's test), unless `suppress_warnings`.
+
+        **Arguments:**
+
+        - `axes`: three axes as rows, shape `(..., 3, 3)`, consecutive ones orthogonal
+          (otherwise `ValueError` for concrete input, NaN when traced); its batch
+          broadcasts against `r.shape`.
+        - `order`: `"e"`/`"extrinsic"` or `"i"`/`"intrinsic"`.
+        - `degrees`: whether to return degrees.
+        - `suppress_warnings`: whether to skip the gimbal-lock warning.
+
+        **Returns:**
+
+        Shape `(*broadcast(r.shape, axes.shape[:-2]), 3)`, the angles in the order of the
+        axes.
+        """
+        fn = "Rotation.as_davenport"
+        order = _check_order(fn, order)
+        degrees = check_flag(fn, "degrees", degrees)
+        suppress = check_flag(fn, "suppress_warnings", suppress_warnings)
+        ax = float_input(fn, "axes", axes, (3, 3))
+        angles = quat_to_davenport(self.wxyz, ax, order=order, degrees=degrees)
+        _raise_if_not_orthogonal(fn, angles, ax, self.wxyz)
+        if not suppress and _concrete(angles, ax):
+            if _davenport_locked(angles, ax, order in ("i", "intrinsic"), degrees):
                 warnings.warn(
                     "Gimbal lock detected. Setting third angle to zero since it is not "
                     "possible to uniquely determine all angles.",
@@ -615,6 +877,43 @@ class Rotation(eqx.Module):
         q = jnp.transpose(q, order + (nd,)).reshape(keep_shape + (-1, 4))
         w = jnp.transpose(w, order).reshape(keep_shape + (-1,))
         return type(self)._new(quat_mean(q, weights=w))
+
+    def reduce(
+        self,
+        left: Rotation | None = None,
+        right: Rotation | None = None,
+        return_indices: Flag = False,
+    ):
+        r"""Reduce by symmetry groups: the rotation $l\, r\, g$ of smallest angle with $l$
+        from `left`, $g$ from `right` (SciPy's `l * p * r`):
+        `r.reduce(L, R).wxyz == quat_reduce(r.wxyz, left=L.wxyz, right=R.wxyz)`.
+
+        **Arguments:**
+
+        - `left`, `right`: `Rotation`s (e.g. `Rotation.create_group("O")`), or None for
+          the identity.
+        - `return_indices`: also return the indices into `left` and `right`.
+
+        **Returns:**
+
+        The reduced `Rotation` (of shape `r.shape`, canonical); with `return_indices`,
+        `(reduced, i, j)` with integer indices of shape `r.shape`, `(1,)` for a single
+        rotation (as SciPy), each None where its group is None.
+        """
+        fn = "Rotation.reduce"
+        return_indices = check_flag(fn, "return_indices", return_indices)
+        groups = []
+        for name, g in (("left", left), ("right", right)):
+            if g is not None and not isinstance(g, Rotation):
+                raise TypeError(f"{fn}: `{name}` must be a Rotation or None, got {type(g)}")
+            groups.append(None if g is None else jnp.atleast_2d(g.wxyz))
+        q, i, j = quat_reduce(self.wxyz, left=groups[0], right=groups[1], return_indices=True)
+        out = type(self)._new(q)
+        if not return_indices:
+            return out
+        if self.single:
+            i, j = (None if x is None else x.reshape(1) for x in (i, j))
+        return out, i, j
 
     # ----------------------------------------------------------------------------------
     # Container
