@@ -93,6 +93,26 @@ def _program(inp):
     if len(inp["w"].shape) == 4:
         out["mean_axis0"] = p.mean(axis=0).as_quat()
         out["mean_axes"] = p.mean(inp["w"], axis=(0, 2)).as_quat()
+    # The identities with the function layer.
+    u = inp["q"] / jnp.linalg.norm(inp["q"], axis=-1, keepdims=True)
+    out["id_quat"] = Rotation.from_quat(u, scalar_first=True).as_quat(scalar_first=True)
+    out["id_quat_ref"] = jaxrot.quat_canonicalize(u)
+    out["id_mul"] = (p * r).as_matrix() - p.as_matrix() @ r.as_matrix()
+    out["id_apply"] = p.apply(inp["x"]) - (p.as_matrix() @ inp["x"][..., None])[..., 0]
+    out["id_inv"] = p.inv().as_matrix() - jnp.swapaxes(p.as_matrix(), -1, -2)
+    out["id_mag"] = p.magnitude() - jnp.linalg.norm(p.as_rotvec(), axis=-1)
+    out["pow_c"] = (p**2.5).as_quat()
+    out["id_pow"] = out["pow_c"] - Rotation.from_rotvec(2.5 * out["as_rotvec"]).as_quat()
+    a = inp["a"]
+    out["id_euler"] = e.as_matrix() - (
+        jaxrot.rz(a[..., 2]) @ jaxrot.ry(a[..., 1]) @ jaxrot.rx(a[..., 0])
+    )
+    out["id_matrix"] = Rotation.from_matrix(inp["M"]).as_matrix() - jaxrot.project_to_rotation(
+        inp["M"]
+    )
+    out["id_rotvec"] = Rotation.from_rotvec(inp["v"]).wxyz - jaxrot.rotvec_to_quat(inp["v"])
+    if len(inp["w"].shape) == 1:
+        return out  # the newer methods on () and ND only (compile time)
     out["from_mrp"] = Rotation.from_mrp(inp["v"]).as_quat()  # |p| > 1 too
     out["as_mrp"] = p.as_mrp()
     for order, k in DAVENPORT:
@@ -114,24 +134,6 @@ def _program(inp):
         out["align"], out["align_rssd"], out["align_sens"] = rot.as_quat(), rssd, sens
         rot1, rssd1 = Rotation.align_vectors(inp["va"][0], inp["vb"][0])
         out["align_1"], out["align_1_rssd"] = rot1.as_quat(), rssd1
-    # The identities with the function layer.
-    u = inp["q"] / jnp.linalg.norm(inp["q"], axis=-1, keepdims=True)
-    out["id_quat"] = Rotation.from_quat(u, scalar_first=True).as_quat(scalar_first=True)
-    out["id_quat_ref"] = jaxrot.quat_canonicalize(u)
-    out["id_mul"] = (p * r).as_matrix() - p.as_matrix() @ r.as_matrix()
-    out["id_apply"] = p.apply(inp["x"]) - (p.as_matrix() @ inp["x"][..., None])[..., 0]
-    out["id_inv"] = p.inv().as_matrix() - jnp.swapaxes(p.as_matrix(), -1, -2)
-    out["id_mag"] = p.magnitude() - jnp.linalg.norm(p.as_rotvec(), axis=-1)
-    out["pow_c"] = (p**2.5).as_quat()
-    out["id_pow"] = out["pow_c"] - Rotation.from_rotvec(2.5 * out["as_rotvec"]).as_quat()
-    a = inp["a"]
-    out["id_euler"] = e.as_matrix() - (
-        jaxrot.rz(a[..., 2]) @ jaxrot.ry(a[..., 1]) @ jaxrot.rx(a[..., 0])
-    )
-    out["id_matrix"] = Rotation.from_matrix(inp["M"]).as_matrix() - jaxrot.project_to_rotation(
-        inp["M"]
-    )
-    out["id_rotvec"] = Rotation.from_rotvec(inp["v"]).wxyz - jaxrot.rotvec_to_quat(inp["v"])
     return out
 
 
@@ -184,34 +186,9 @@ def test_agrees_with_scipy(results):
         if len(shape) == 4:
             want["mean_axis0"] = _sp_quat(p.mean(axis=0))
             want["mean_axes"] = _sp_quat(p.mean(inp["w"], axis=(0, 2)))
-        want["from_mrp"] = _sp_quat(S.from_mrp(inp["v"]))
-        want["as_mrp"] = p.as_mrp()
-        for order, k in DAVENPORT:
-            a = inp["a"][..., :k]
-            want[f"from_dav_{order}"] = _sp_quat(S.from_davenport(DAV_AXES[:k], order, a))
-        want["from_dav_deg"] = _sp_quat(
-            S.from_davenport(DAV_AXES[0], "e", 50.0 * inp["a"][..., :1], degrees=True)
-        )
-        for left, right in GROUPS:
-            g = [None if x is None else S.create_group(x) for x in (left, right)]
-            # SciPy's ND reduce fails (its NumPy ND path): the flat batch, reshaped.
-            flat = p if len(shape) < 2 else S.from_quat(inp["q"].reshape(-1, 4))
-            red, i, j = flat.reduce(*g, return_indices=True)
-            idx = i if j is None else j  # shape (1,) for a single rotation
-            want[f"reduce_{left}_{right}"] = _sp_quat(red).reshape(shape + (4,))
-            want[f"reduce_idx_{left}_{right}"] = idx if not shape else idx.reshape(shape)
-        if not shape:
-            w = inp["w"] + inp["va"][:, 0] ** 2
-            rot, rssd, sens = S.align_vectors(inp["va"], inp["vb"], w, True)
-            want.update(align=_sp_quat(rot), align_rssd=rssd, align_sens=sens)
-            rot1, rssd1 = S.align_vectors(inp["va"][0], inp["vb"][0])
-            want.update(align_1=_sp_quat(rot1), align_1_rssd=rssd1)
         for key, value in want.items():
             assert np.shape(out[key]) == np.shape(value), f"{ctx}: {key}"
             assert_close(out[key], value, 1e-12, f"{ctx}: {key}")
-        for order, _ in DAVENPORT:
-            want_dav = p.as_davenport(DAV_AXES, order)
-            assert_angles_close(out[f"as_dav_{order}"], want_dav, 1e-12, f"{ctx}: {order}")
         e = S.from_euler("xyz", inp["a"])
         for seq in EULER:
             assert_angles_close(out[f"as_euler_{seq}"], e.as_euler(seq), 1e-12, f"{ctx}: {seq}")
@@ -226,6 +203,42 @@ def test_agrees_with_scipy(results):
         assert np.any(out["approx_equal"]) and not np.all(out["approx_equal_tight"]), ctx
         assert_quat_canonical(out["as_quat_sf"], ctx)
         assert_quat_canonical(out["init"], ctx)
+        if len(shape) != 1:
+            _check_newer_methods(shape, inp, out, p, ctx)
+
+
+def _check_newer_methods(shape, inp, out, p, ctx):
+    """MRPs, Davenport angles, reduce and align_vectors against SciPy (shapes () and ND)."""
+    S = SciPyRotation
+    want = {}
+    want["from_mrp"] = _sp_quat(S.from_mrp(inp["v"]))
+    want["as_mrp"] = p.as_mrp()
+    for order, k in DAVENPORT:
+        a = inp["a"][..., :k]
+        want[f"from_dav_{order}"] = _sp_quat(S.from_davenport(DAV_AXES[:k], order, a))
+    want["from_dav_deg"] = _sp_quat(
+        S.from_davenport(DAV_AXES[0], "e", 50.0 * inp["a"][..., :1], degrees=True)
+    )
+    for left, right in GROUPS:
+        g = [None if x is None else S.create_group(x) for x in (left, right)]
+        # SciPy's ND reduce fails (its NumPy ND path): the flat batch, reshaped.
+        flat = p if len(shape) < 2 else S.from_quat(inp["q"].reshape(-1, 4))
+        red, i, j = flat.reduce(*g, return_indices=True)
+        idx = i if j is None else j  # shape (1,) for a single rotation
+        want[f"reduce_{left}_{right}"] = _sp_quat(red).reshape(shape + (4,))
+        want[f"reduce_idx_{left}_{right}"] = idx if not shape else idx.reshape(shape)
+    if not shape:
+        w = inp["w"] + inp["va"][:, 0] ** 2
+        rot, rssd, sens = S.align_vectors(inp["va"], inp["vb"], w, True)
+        want.update(align=_sp_quat(rot), align_rssd=rssd, align_sens=sens)
+        rot1, rssd1 = S.align_vectors(inp["va"][0], inp["vb"][0])
+        want.update(align_1=_sp_quat(rot1), align_1_rssd=rssd1)
+    for key, value in want.items():
+        assert np.shape(out[key]) == np.shape(value), f"{ctx}: {key}"
+        assert_close(out[key], value, 1e-12, f"{ctx}: {key}")
+    for order, _ in DAVENPORT:
+        want_dav = p.as_davenport(DAV_AXES, order)
+        assert_angles_close(out[f"as_dav_{order}"], want_dav, 1e-12, f"{ctx}: {order}")
 
 
 def test_identities_with_the_function_layer(results):
