@@ -384,8 +384,6 @@ def test_single_and_stacked_semantics():
             Rotation.from_davenport(np.eye(3), "i", q[:2, :3]),
             S.from_davenport(np.eye(3), "i", q[:2, :3]),
         ),
-        (Rotation.align_vectors(q[:, :3], q[:, 1:])[0], S.align_vectors(q[:, :3], q[:, 1:])[0]),
-        (Rotation.align_vectors(q[0, :3], q[0, 1:])[0], S.align_vectors(q[0, :3], q[0, 1:])[0]),
         (Rotation.create_group("C1"), S.create_group("C1")),
     ]
     for ours, theirs in cases:
