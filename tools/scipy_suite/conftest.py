@@ -5,8 +5,9 @@ folder and runs them there. Before the test modules are imported, this conftest 
 `Rotation`, `Slerp`, `RotationSpline` and `RigidTransform` in `scipy.spatial.transform`
 by thin adapters around jaxrot's classes of the same names. The adapters change no value:
 they pass arguments through (unwrapping adapters into jaxrot objects) and convert jaxrot's
-JAX arrays to NumPy arrays on the way out, because SciPy's assertions (`xp_assert_close`
-and friends) check that the actual and the expected array come from the same namespace.
+JAX arrays to NumPy arrays on the way out (0-d results to NumPy scalars), because SciPy's
+assertions (`xp_assert_close` and friends) check that the actual and the expected array
+come from the same namespace and are both arrays or both scalars.
 
 A class that jaxrot does not have yet (every class, in the runner's control run) is
 replaced by a placeholder that raises `NotImplementedError` on any use, so that its tests
@@ -52,7 +53,10 @@ def _unwrap(x):
 def _wrap(x):
     """jaxrot objects to adapters, JAX arrays to NumPy arrays (also inside tuples)."""
     if isinstance(x, jax.Array):
-        return np.asarray(x)
+        # A fresh, writable NumPy array, and a NumPy scalar for a 0-d result (NumPy's
+        # convention for reductions, which SciPy's assertions check; JAX has only arrays).
+        x = np.array(x)
+        return x[()] if x.ndim == 0 else x
     if isinstance(x, tuple):
         return tuple(_wrap(v) for v in x)
     if isinstance(x, list):
@@ -78,14 +82,15 @@ class _AdapterMeta(type):
         if name.startswith("__"):
             raise AttributeError(name)
         native = getattr(jaxrot, cls._name, None)
-        if CONTROL or native is None or callable(getattr(native, name, None)):
+        attr = getattr(native, name, None)
+        if CONTROL or attr is None or callable(attr):
             # resolved when called: a test file may name a method at import time
             def method(*args, **kwargs):
                 return _call(getattr(cls._native(), name), *args, **kwargs)
 
             method.__name__ = name
             return method
-        return _wrap(getattr(native, name))
+        return _wrap(attr)
 
 
 class _Adapter(metaclass=_AdapterMeta):

@@ -13,16 +13,16 @@ Items that also pass when every one of those classes is a placeholder that raise
 control run) test SciPy's internals, not jaxrot: they are left out of the count, and
 reported. Every other item that does not pass must be listed, with its reason, in the table of
 `docs/scipy.md` between the markers `<!-- scipy-suite: start -->` and
-`<!-- scipy-suite: end -->` (a row per item id or fnmatch pattern). The run fails when an
-item fails that the table does not list, when a row matches no failing item (a stale
-row), or when the share of passing items is below `--min-pass-rate`.
+`<!-- scipy-suite: end -->` (a row per item id or pattern, `*` standing for any text).
+The run fails when an item fails that the table does not list, when a row matches no
+failing item (a stale row), or when the share of passing items is below
+`--min-pass-rate`.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
-import fnmatch
 import os
 import pathlib
 import re
@@ -64,6 +64,12 @@ def known_failures(text: str) -> list[tuple[str, str]]:
     return rows
 
 
+def matches(item: str, pattern: str) -> bool:
+    """Whether `item` matches `pattern`, where `*` stands for any text (and nothing else is
+    special: item ids have brackets)."""
+    return re.fullmatch(".*".join(map(re.escape, pattern.split("*"))), item) is not None
+
+
 def outcomes(junit: pathlib.Path) -> dict[str, str]:
     """item id -> "passed", "failed" or "skipped", from pytest's JUnit XML."""
     result = {}
@@ -89,7 +95,12 @@ def run(work: pathlib.Path, extra: list[str], *, control: bool) -> dict[str, str
     shutil.copy(HERE / "conftest.py", work / "conftest.py")
     (work / "pytest.ini").write_text("[pytest]\n")
     env = {k: v for k, v in os.environ.items() if k != "SCIPY_ARRAY_API"}
-    env.pop("XLA_FLAGS", None)
+    # Each SciPy test calls jaxrot eagerly on new shapes, so the run is mostly XLA
+    # compiling tiny programs: LLVM's optimisations off, as in jaxrot's own suite.
+    env["XLA_FLAGS"] = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+    # the run's folder is elsewhere: relative entries of PYTHONPATH would point nowhere
+    paths = env.get("PYTHONPATH", "").split(os.pathsep)
+    env["PYTHONPATH"] = os.pathsep.join(str(pathlib.Path(p).resolve()) for p in paths if p)
     env["JAXROT_SCIPY_SUITE_CONTROL"] = "1" if control else "0"
     junit = work / ("junit_control.xml" if control else "junit.xml")
     cmd = [sys.executable, "-m", "pytest", "-p", "scipy.conftest", "-p", "no:cacheprovider"]
@@ -130,12 +141,12 @@ def main(argv=None) -> int:
     matched = collections.Counter()
     unlisted = []
     for item in sorted(not_passing):
-        hits = [p for p, _ in rows if fnmatch.fnmatchcase(item, p)]
+        hits = [p for p, _ in rows if matches(item, p)]
         if hits:
             matched[hits[0]] += 1
         else:
             unlisted.append(item)
-    stale = [p for p, _ in rows if not any(fnmatch.fnmatchcase(i, p) for i in not_passing)]
+    stale = [p for p, _ in rows if not any(matches(i, p) for i in not_passing)]
 
     print("file                      items  passed  failed  skipped")
     for name in FILES:
