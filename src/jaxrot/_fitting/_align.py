@@ -16,7 +16,7 @@ from .._numerics._arrays import stack
 from .._numerics._checks import Flag, RealArrayLike, _fmt_shape, as_float, check_flag
 from .._numerics._safe import guarded, safe_atan2, safe_sqrt, scale_for_squares
 from .._numerics._trig import sincos
-from .._representations._linalg import polar_rotation
+from .._representations._linalg import _cross, polar_rotation
 from .._representations._quaternion import (
     matrix_to_quat,
     quat_canonicalize,
@@ -33,12 +33,6 @@ def _direction(x):
     u, n2, _, _ = scale_for_squares(x)
     n = jnp.sqrt(n2)
     return stack([c / n for c in u], -1)
-
-
-def _cross(x, y):
-    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
-    y0, y1, y2 = y[..., 0], y[..., 1], y[..., 2]
-    return stack([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0], -1)
 
 
 def _dot(x, y):

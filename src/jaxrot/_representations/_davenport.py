@@ -19,6 +19,7 @@ from .._numerics._safe import nan_without_direction, safe_atan2, scale_for_squar
 from .._numerics._tolerances import compute_dtype, default_atol, eps
 from .._numerics._trig import sincos
 from ._euler import _proper_angles
+from ._linalg import _cross
 from ._quaternion import _canonical, _hamilton, _normalize
 
 _ORDERS = {"extrinsic": False, "e": False, "intrinsic": True, "i": True}
@@ -54,12 +55,6 @@ def _unit_axes(fn: str, axes, dtype):
 
 def _dot(a, b):
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def _cross(a, b):
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], -1)
 
 
 def davenport_to_quat(

@@ -19,6 +19,14 @@ from .._numerics._checks import (
 from .._numerics._tolerances import compute_dtype, default_atol
 
 
+def _cross(a, b):
+    """a x b over the last axis (length 3), written out: one fused loop, where
+    `jnp.cross` slices and concatenates."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], -1)
+
+
 def skew(x: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""The skew-symmetric matrix $S_x$ of a 3-vector, the cross product as a matrix.
 
