@@ -305,9 +305,9 @@ fast_jit = functools.partial(jax.jit, compiler_options=FAST_COMPILE)
 def without_hook(fn):
     """`fn` as users call it without the jaxtyping import hook.
 
-    The suite runs under `--jaxtyping-packages=jaxrot,beartype.beartype`, which wraps
-    every jaxrot function in a type check; `inspect.unwrap` gives the function that the
-    wrapper calls, whose own checks are what users get without the hook."""
+    The suite runs under tests/_annotation_hook.py, which wraps every annotated jaxrot
+    function in a jaxtyping + beartype check; `inspect.unwrap` gives the function that
+    the wrapper calls, whose own checks are what users get without the hook."""
     return inspect.unwrap(fn)
 
 

@@ -360,7 +360,14 @@ REGISTRY = {e.name: e for e in ENTRIES}
 assert len(REGISTRY) == len(ENTRIES), "one entry per function"
 
 #: Public names that are classes, not functions: results, not part of the registry.
-CLASSES = ("ConventionMatch", "EulerIdentification", "FitResult", "FitStatus", "Rotation")
+CLASSES = (
+    "ConventionMatch",
+    "EulerIdentification",
+    "FitResult",
+    "FitStatus",
+    "Rotation",
+    "Slerp",
+)
 
 
 def sample(kind: str, shape=(), seed=0):

@@ -8,6 +8,7 @@ import importlib.util
 import inspect
 import pathlib
 import re
+import sys
 import types
 
 import jaxtyping
@@ -89,7 +90,7 @@ def test_object_methods_documented(name):
     """Every public method, constructor and property of an object has a summary
     sentence; methods have **Returns:**, and **Arguments:** when they take any."""
     cls = getattr(jaxrot, name)
-    public = [m for m in vars(cls) if not m.startswith("_")]
+    public = [m for m in vars(cls) if not m.startswith("_") or m == "__call__"]
     assert public, f"{name}: no public methods"
     for member in public:
         raw = inspect.getattr_static(cls, member)
@@ -189,14 +190,31 @@ RETURN_CLASSES = {"EulerIdentification", "Rotation", "jaxlie.SO3", "FitResult"}
 
 
 def test_import_hook_is_active():
-    """The suite runs every jaxrot function through jaxtyping + beartype (pyproject's
-    `--jaxtyping-packages`): a string angle is rejected by the annotation check, before
-    our own conversion, and the public functions are wrapped."""
+    """The suite runs jaxrot under jaxtyping + beartype (tests/_annotation_hook.py, loaded
+    by pyproject's addopts): a string angle is rejected by the annotation check, before
+    our own conversion; every annotated function at the top level of a jaxrot module
+    (private ones included) and every annotated method of its classes is wrapped, and
+    dataclass fields are checked on construction."""
     with pytest.raises(jaxtyping.TypeCheckError, match=r"parameter 'angle'"):
         jaxrot.rx("a")
     for n in FUNCTIONS:
         fn = getattr(jaxrot, n)
         assert inspect.unwrap(fn) is not fn, f"{n} is not wrapped by the import hook"
+    n_checked = 0
+    for mod_name, mod in list(sys.modules.items()):
+        if mod_name != "jaxrot" and not mod_name.startswith("jaxrot."):
+            continue
+        for name, obj in vars(mod).items():
+            defined_here = getattr(obj, "__module__", None) == mod_name
+            if inspect.isfunction(obj) and defined_here and obj.__annotations__:
+                assert inspect.unwrap(obj) is not obj, f"{mod_name}.{name} is not checked"
+                n_checked += 1
+    assert n_checked > 150, n_checked
+    rot = jaxrot.Rotation
+    assert inspect.unwrap(rot.as_euler) is not rot.as_euler
+    assert inspect.unwrap(vars(rot)["from_quat"].__func__) is not vars(rot)["from_quat"].__func__
+    with pytest.raises(jaxtyping.TypeCheckError):
+        jaxrot.Rotation([1.0, 0.0, 0.0, 0.0], normalize="yes")  # `normalize: Flag`
     # A return annotation is checked too: a wrong trailing shape would fail here.
     assert jaxrot.quat_to_matrix([1, 0, 0, 0]).shape == (3, 3)
 

@@ -24,6 +24,8 @@ from jaxrot._analysis._jacobian import (
     rotvec_jacobian,
     rotvec_rate_matrix,
     singular_values,
+)
+from jaxrot._lie._so3 import (
     so3_left_jacobian,
     so3_left_jacobian_inv,
     so3_right_jacobian,

@@ -18,7 +18,13 @@ import jaxrot
 from jaxrot import Rotation
 
 from ._params import BATCH_SHAPES
-from .helpers import assert_angles_close, assert_close, assert_quat_canonical, fast_jit
+from .helpers import (
+    assert_angles_close,
+    assert_close,
+    assert_quat_canonical,
+    fast_jit,
+    without_hook,
+)
 
 EULER = ("xyz", "ZXZ")  # as_euler, compared away from gimbal lock
 FROM_EULER = ("ZXZ", "y", "XZ")  # from_euler, 1 to 3 axes
@@ -410,8 +416,12 @@ def test_single_and_stacked_semantics():
     s[1:3] = S.identity()
     assert_close(r.as_quat(), s.as_quat(canonical=True), 1e-15)
     np.testing.assert_array_equal(old, Rotation.from_quat(q).wxyz)  # not mutated
-    with pytest.raises(TypeError, match="Rotation object"):
+    # Under the suite's annotation check, `value: Rotation` rejects an array first; our own
+    # check (what users get) says the same.
+    with pytest.raises(TypeError, match="parameter 'value'"):
         r[0] = q[0]
+    with pytest.raises(TypeError, match="Rotation object"):
+        without_hook(Rotation.__setitem__)(r, 0, q[0])
     nd = Rotation.from_rotvec(np.ones((2, 3, 3)))
     assert nd.shape == (2, 3) and len(nd) == 2 and nd[1].shape == (3,)
     both = Rotation.concatenate([single, r])

@@ -10,17 +10,20 @@ from ._analysis._jacobian import (
     rotvec_jacobian,
     rotvec_rate_matrix,
     singular_values,
-    so3_left_jacobian,
-    so3_left_jacobian_inv,
-    so3_right_jacobian,
-    so3_right_jacobian_inv,
 )
 from ._fitting._align import align_vectors
 from ._fitting._closed_form import horn, kabsch, umeyama
 from ._fitting._degeneracy import fit_is_degenerate
 from ._fitting._solve import fit_rotation
 from ._fitting._status import FitResult, FitStatus
+from ._lie._so3 import (
+    so3_left_jacobian,
+    so3_left_jacobian_inv,
+    so3_right_jacobian,
+    so3_right_jacobian_inv,
+)
 from ._objects._rotation import Rotation
+from ._objects._slerp import Slerp
 from ._representations._axis_angle import (
     axis_angle_to_matrix,
     axis_angle_to_quat,
@@ -93,6 +96,7 @@ __all__ = [
     "FitStatus",
     "align_vectors",
     "Rotation",
+    "Slerp",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
     "davenport_to_quat",

@@ -1,1 +1,1 @@
-"""Jacobians, rate matrices, gimbal-lock measures and the SO(3) tangent maps."""
+"""Jacobians, rate matrices and gimbal-lock measures of the parameterisations."""

@@ -2,5 +2,5 @@
 of their own).
 
 Files: `_rotation` (`Rotation`, SciPy's `scipy.spatial.transform.Rotation` interface on
-jaxrot's functions).
+jaxrot's functions), `_slerp` (`Slerp`, SciPy's `Slerp`).
 """

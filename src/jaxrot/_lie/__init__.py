@@ -1,0 +1,1 @@
+"""Lie groups: SO(3) tangent Jacobians (more groups and the manifold layer follow)."""
