@@ -5,6 +5,7 @@ single versus stacked semantics, and the bad-value rule.
 Most values come from one compiled program over every batch shape (`_program`), checked
 with NumPy afterwards."""
 
+import inspect
 import pickle
 import warnings
 
@@ -492,68 +493,148 @@ def test_bad_values_raise_when_concrete_and_give_nan_when_traced():
 
 
 def test_structural_errors_name_method_argument_and_shapes():
+    """Shape errors carry SciPy's phrase (what SciPy's tests match, `tools/scipy_suite`)
+    and jaxrot's rule: the method, the argument, the expected and the received shape."""
     r = Rotation.random(3, rng=0)
     cases = [
         (
             lambda: Rotation.from_quat(np.ones(3)),
-            r"Rotation.from_quat: argument `quat` must have shape \(\.\.\., 4\), got \(3,\)",
+            r"^Rotation.from_quat: Expected `quat` to have shape \(\.\.\., 4\), got \(3,\)\.",
+        ),
+        (
+            lambda: Rotation(np.ones((2, 5))),
+            r"^Rotation: Expected `quat` to have shape \(\.\.\., 4\), got \(2, 5\)\.",
         ),
         (
             lambda: Rotation.from_matrix(np.ones((3, 2))),
-            r"Rotation.from_matrix: argument `matrix` must have shape \(\.\.\., 3, 3\), "
-            r"got \(3, 2\)",
+            r"Rotation.from_matrix: Expected `matrix` to have shape \(\.\.\., 3, 3\), "
+            r"got \(3, 2\)\.",
         ),
         (
             lambda: Rotation.from_rotvec(np.ones((2, 4))),
-            r"Rotation.from_rotvec: argument `rotvec` must have shape \(\.\.\., 3\), got \(2, 4\)",
+            r"Rotation.from_rotvec: Expected `rot_vec` to have shape \(\.\.\., 3\), got \(2, 4\) "
+            r"\(`rot_vec`: the argument `rotvec`\)\.",
         ),
         (
             lambda: Rotation.from_euler("xy", np.ones(3)),
-            r"Rotation.from_euler: argument `angles` must have shape \(\.\.\., 2\).*got \(3,\)",
+            r"Rotation.from_euler: Expected last dimension of `angles` to match number of "
+            r"sequence axes specified, shape \(\.\.\., 2\) for seq 'xy', got \(3,\)\.",
         ),
         (lambda: Rotation.from_euler("xxy", np.ones(3)), r"Rotation.from_euler: argument `seq`"),
         (lambda: r.as_euler("xy"), r"Rotation.as_euler: argument `seq`"),
         (
             lambda: r.apply(np.ones(2)),
-            r"Rotation.apply: argument `vectors` must have shape \(\.\.\., 3\), got \(2,\)",
+            r"Rotation.apply: Expected input of shape \(\.\.\., 3\) as `vectors`, got \(2,\)\.",
         ),
         (
             lambda: r.apply(np.ones((2, 3))),
-            r"Rotation.apply: batch shapes do not broadcast: `rotation` batch \(3,\), "
-            r"`vectors` batch \(2,\)",
+            r"Rotation.apply: Cannot broadcast \(3,\) rotations to \(2,\) vectors "
+            r"\(`vectors` of shape \(2, 3\)\)\.",
         ),
-        (lambda: r * Rotation.random(2, rng=0), r"Rotation.__mul__: batch shapes do not broadcast"),
+        (
+            lambda: r * Rotation.random(2, rng=0),
+            r"Rotation.__mul__: Cannot broadcast \(3,\) rotations in first \(`self`\) to "
+            r"\(2,\) rotations in second object \(`other`\)\.",
+        ),
+        (
+            lambda: r.approx_equal(Rotation.random(2, rng=0)),
+            r"Rotation.approx_equal: Expected broadcastable shapes in both rotations, got "
+            r"`self` of shape \(3,\) and `other` of shape \(2,\)\.",
+        ),
         (
             lambda: r ** np.ones(2),
             r"Rotation.__pow__: .*argument `n` must have shape \(\) or \(1,\), got \(2,\)",
         ),
         (lambda: r.mean(axis=1), r"Rotation.mean: axis"),
-        (lambda: r.mean(np.ones(2)), r"Rotation.mean: batch shapes do not broadcast"),
+        (
+            lambda: r.mean(np.ones(2)),
+            r"Rotation.mean: Expected `weights` to be broadcastable to rotation shape \(3,\), "
+            r"got \(2,\)\.",
+        ),
+        (
+            lambda: r.mean(np.ones((2, 3))),
+            r"Rotation.mean: Expected `weights` to be broadcastable to rotation shape \(3,\), "
+            r"got \(2, 3\)\.",
+        ),
         (lambda: Rotation.identity(2, shape=(2,)), r"Only one of `num` or `shape`"),
         (
             lambda: Rotation.from_mrp(np.ones(2)),
-            r"Rotation.from_mrp: argument `mrp` must have shape \(\.\.\., 3\), got \(2,\)",
+            r"Rotation.from_mrp: Expected `mrp` to have shape \(\.\.\., 3\), got \(2,\)\.",
         ),
         (
             lambda: Rotation.from_davenport(np.eye(4)[:, :3], "e", np.ones(4)),
-            r"Rotation.from_davenport: argument `axes` must have shape \(3,\) or "
-            r"\(\.\.\., k, 3\) with k 1 to 3, got \(4, 3\)",
+            r"Rotation.from_davenport: Expected `axes` to have shape \(3,\) or "
+            r"\(\.\.\., k, 3\), up to 3 axes \(k from 1 to 3\), got \(4, 3\)\.",
         ),
         (
             lambda: Rotation.from_davenport(np.eye(3)[:2], "e", np.ones(3)),
-            r"Rotation.from_davenport: argument `angles` must have shape \(\.\.\., 2\)"
-            r".*got \(3,\)",
+            r"Rotation.from_davenport: Expected `angles` to match number of axes, shape "
+            r"\(\.\.\., 2\) for 2 axes, got \(3,\)\.",
+        ),
+        (
+            lambda: Rotation.from_davenport(np.stack([np.eye(3)] * 2), "e", np.ones((3, 3))),
+            r"Rotation.from_davenport: Expected `angles` to match the axes, got `angles` of "
+            r"batch shape \(3,\) and `axes` of batch shape \(2,\), which do not broadcast\.",
         ),
         (lambda: Rotation.from_davenport(np.eye(3), "E", np.ones(3)), r"order should be"),
         (
             lambda: r.as_davenport(np.eye(3)[:2], "e"),
-            r"Rotation.as_davenport: argument `axes` must have shape \(\.\.\., 3, 3\)",
+            r"Rotation.as_davenport: Expected `axes` \(3 axes as rows\) to have shape "
+            r"\(\.\.\., 3, 3\), got \(2, 3\)\.",
         ),
-        (lambda: Rotation.align_vectors(np.ones((2, 3)), np.ones((3, 3))), r"align_vectors"),
+        (
+            lambda: r.as_davenport(np.stack([np.eye(3)] * 2), "e"),
+            r"Rotation.as_davenport: Expected `axes` to match number of rotations, got `axes` "
+            r"of batch shape \(2,\) for rotations of shape \(3,\)",
+        ),
+        (
+            lambda: Rotation.align_vectors(np.ones(4), np.ones(3)),
+            r"Rotation.align_vectors: Expected input `a` to have shape \(3,\), \(N, 3\) or "
+            r"\(\.\.\., N, 3\), got \(4,\)\.",
+        ),
+        (
+            lambda: Rotation.align_vectors(np.ones(3), np.ones((2, 4))),
+            r"Rotation.align_vectors: Expected input `b` to have shape .*, got \(2, 4\)\.",
+        ),
+        (
+            lambda: Rotation.align_vectors(np.ones((2, 3)), np.ones((3, 3))),
+            r"Rotation.align_vectors: Expected inputs `a` and `b` to have same shapes "
+            r"\(\.\.\., N, 3\) .*, got \(2, 3\) and \(3, 3\)\.",
+        ),
+        (
+            lambda: Rotation.align_vectors(np.ones((2, 2, 3)), np.ones((3, 2, 3))),
+            r"Rotation.align_vectors: Expected inputs `a` and `b` to have same shapes .*"
+            r"got \(2, 2, 3\) and \(3, 2, 3\)\.",
+        ),
+        (
+            lambda: Rotation.align_vectors(np.ones((2, 3)), np.ones((2, 3)), np.ones(3)),
+            r"Rotation.align_vectors: Expected `weights` to have number of values equal to "
+            r"number of input vectors, shape \(\.\.\., 2\), got \(3,\)\.",
+        ),
+        (
+            lambda: Rotation.align_vectors(np.ones((2, 3)), np.ones((2, 3)), 1.0),
+            r"Rotation.align_vectors: Expected `weights` to be 1 dimensional.*got shape \(\)\.",
+        ),
+        (
+            lambda: Rotation.align_vectors(np.ones((2, 2, 3)), np.ones((2, 3)), np.ones((3, 2))),
+            r"Rotation.align_vectors: Expected `weights` of shape \(3, 2\) to broadcast "
+            r"against the batch \(2,\) of `a` and `b`\.",
+        ),
     ]
     for call, pattern in cases:
         with pytest.raises(ValueError, match=pattern):
             jax.eval_shape(call)
+    # identity and random are staticmethods, as SciPy's, so that Python's TypeError counts
+    # the positional arguments as SciPy's ("takes from 0 to 1"; the annotation hook's
+    # wrapper words it otherwise, so the structure is checked here, the text by the suite).
+    for name, n_positional in (("identity", 1), ("random", 2)):
+        assert isinstance(inspect.getattr_static(Rotation, name), staticmethod), name
+        params = inspect.signature(getattr(Rotation, name)).parameters.values()
+        assert sum(p.kind == p.POSITIONAL_OR_KEYWORD for p in params) == n_positional, name
+    with pytest.raises(TypeError):
+        Rotation.identity(3, 3)
+    with pytest.raises(TypeError):
+        Rotation.random(1, 0, None)
 
 
 def test_warnings_as_scipy():

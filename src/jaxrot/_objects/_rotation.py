@@ -19,7 +19,7 @@ from .._numerics._checks import (
     Flag,
     RealArrayLike,
     _fmt_shape,
-    check_broadcast,
+    as_float,
     check_flag,
     check_tolerance,
     common_float,
@@ -64,6 +64,28 @@ def _concrete(*xs) -> bool:
     """Whether all values are concrete (none is a tracer): only then can a bad value
     raise, as in SciPy; under tracing it gives NaN instead."""
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(xs))
+
+
+def _expect_shape(fn: str, subject: str, x, trailing: tuple[int, ...], *, note: str = ""):
+    """Raise unless `x.shape` ends with `trailing`, in SciPy's words ("Expected `quat` to
+    have shape (..., 4), got (1, 5).", which SciPy's tests match) with jaxrot's method
+    name in front; `subject` is the argument as SciPy names it (in backticks), `note`
+    follows the shape it got (where SciPy's name is not jaxrot's)."""
+    shape = tuple(np.shape(x))
+    n = len(trailing)
+    if len(shape) < n or shape[len(shape) - n :] != tuple(trailing):
+        expected = "(..., " + ", ".join(str(t) for t in trailing) + ")"
+        got = _fmt_shape(shape)
+        raise ValueError(f"{fn}: Expected {subject} to have shape {expected}, got {got}{note}.")
+
+
+def _broadcast(fn: str, message: str, *shapes) -> tuple[int, ...]:
+    """The broadcast of batch shapes, or `ValueError(f"{fn}: {message}")` (SciPy's phrase in
+    `message`, with the shapes it got)."""
+    try:
+        return tuple(np.broadcast_shapes(*shapes))
+    except ValueError:
+        raise ValueError(f"{fn}: {message}") from None
 
 
 def _shape_arg(fn: str, num, shape) -> tuple[int, ...]:
@@ -153,6 +175,50 @@ def _davenport_locked(angles, axes, intrinsic: bool, degrees: bool) -> bool:
     return bool(np.any(np.minimum(d, np.pi - d) <= _GIMBAL_WARN_ATOL))
 
 
+def _check_align_shapes(fn: str, a, b, weights):
+    """`align_vectors`' shape errors in SciPy's words, for jaxrot's shapes: `a`, `b` of
+    shape `(3,)` or `(..., N, 3)` with the same N and broadcasting batches, `weights`
+    `(..., N)` broadcasting too."""
+    shapes = {}
+    for name, x in (("a", a), ("b", b)):
+        x = as_float(x, name, fn=fn)
+        if x.ndim == 0 or x.shape[-1] != 3:
+            raise ValueError(
+                f"{fn}: Expected input `{name}` to have shape (3,), (N, 3) or (..., N, 3), got "
+                f"{_fmt_shape(x.shape)}."
+            )
+        shapes[name] = x.shape if x.ndim >= 2 else (1, 3)
+    sa, sb = shapes["a"], shapes["b"]
+    same = (
+        f"Expected inputs `a` and `b` to have same shapes (..., N, 3) (the same N, batches "
+        f"that broadcast), got {_fmt_shape(np.shape(a))} and {_fmt_shape(np.shape(b))}."
+    )
+    if sa[-2] != sb[-2]:
+        raise ValueError(f"{fn}: {same}")
+    batch = _broadcast(fn, same, sa[:-2], sb[:-2])
+    if weights is None:
+        return
+    w = as_float(weights, "weights", fn=fn)
+    n = sa[-2]
+    if w.ndim == 0:
+        raise ValueError(
+            f"{fn}: Expected `weights` to be 1 dimensional, shape (N,) = ({n},) (or (..., {n}) "
+            f"for a batch of problems), got shape ()."
+        )
+    if w.shape[-1] != n:
+        raise ValueError(
+            f"{fn}: Expected `weights` to have number of values equal to number of input "
+            f"vectors, shape (..., {n}), got {_fmt_shape(w.shape)}."
+        )
+    _broadcast(
+        fn,
+        f"Expected `weights` of shape {_fmt_shape(w.shape)} to broadcast against the batch "
+        f"{_fmt_shape(batch)} of `a` and `b`.",
+        batch,
+        w.shape[:-1],
+    )
+
+
 def _index(indexer):
     """SciPy's `quat[indexer, ...]` as a JAX index: lists and tuples are index arrays."""
     if isinstance(indexer, (list, tuple)):
@@ -217,7 +283,8 @@ class Rotation(eqx.Module):
         normalize = check_flag(fn, "normalize", normalize)
         check_flag(fn, "copy", copy)
         scalar_first = check_flag(fn, "scalar_first", scalar_first)
-        q = float_input(fn, "quat", quat, (4,))
+        q = as_float(quat, "quat", fn=fn)
+        _expect_shape(fn, "`quat`", q, (4,))
         if not scalar_first:
             q = quat_from_xyzw(q)
         if normalize:
@@ -256,7 +323,8 @@ class Rotation(eqx.Module):
         """
         fn = "Rotation.from_quat"
         scalar_first = check_flag(fn, "scalar_first", scalar_first)
-        q = float_input(fn, "quat", quat, (4,))
+        q = as_float(quat, "quat", fn=fn)
+        _expect_shape(fn, "`quat`", q, (4,))
         if not scalar_first:
             q = quat_from_xyzw(q)
         if _concrete(q) and np.any(np.asarray(quat_norm(q)) == 0):
@@ -284,7 +352,8 @@ class Rotation(eqx.Module):
         """
         fn = "Rotation.from_matrix"
         assume_valid = check_flag(fn, "assume_valid", assume_valid)
-        M = float_input(fn, "matrix", matrix, (3, 3))
+        M = as_float(matrix, "matrix", fn=fn)
+        _expect_shape(fn, "`matrix`", M, (3, 3))
         if assume_valid:
             return cls._new(matrix_to_quat(M))
         det = jnp.linalg.det(M)
@@ -313,7 +382,9 @@ class Rotation(eqx.Module):
         A `Rotation` of shape `rotvec.shape[:-1]`.
         """
         fn = "Rotation.from_rotvec"
-        v = radians_input(fn, "rotvec", rotvec, (3,), degrees=degrees)
+        v = radians_input(fn, "rotvec", rotvec, degrees=degrees)
+        # SciPy's message calls the argument `rot_vec`; its tests match that phrase.
+        _expect_shape(fn, "`rot_vec`", v, (3,), note=" (`rot_vec`: the argument `rotvec`)")
         return cls._new(rotvec_to_quat(v))
 
     @classmethod
@@ -341,8 +412,8 @@ class Rotation(eqx.Module):
             a = a[None]
         if a.shape[-1] != len(seq):
             raise ValueError(
-                f"{fn}: argument `angles` must have shape (..., {len(seq)}) for seq "
-                f"{seq!r}, got {tuple(a.shape)}"
+                f"{fn}: Expected last dimension of `angles` to match number of sequence axes "
+                f"specified, shape (..., {len(seq)}) for seq {seq!r}, got {_fmt_shape(a.shape)}."
             )
         seq3, pad = _padded_seq(seq)
         if pad:
@@ -363,7 +434,10 @@ class Rotation(eqx.Module):
 
         A `Rotation` of shape `mrp.shape[:-1]`.
         """
-        return cls._new(mrp_to_quat(float_input("Rotation.from_mrp", "mrp", mrp, (3,))))
+        fn = "Rotation.from_mrp"
+        p = as_float(mrp, "mrp", fn=fn)
+        _expect_shape(fn, "`mrp`", p, (3,))
+        return cls._new(mrp_to_quat(p))
 
     @classmethod
     def from_davenport(
@@ -398,18 +472,25 @@ class Rotation(eqx.Module):
             ax = ax[None]
         if ax.ndim < 2 or ax.shape[-1] != 3 or not 1 <= ax.shape[-2] <= 3:
             raise ValueError(
-                f"{fn}: argument `axes` must have shape (3,) or (..., k, 3) with k 1 to 3, "
-                f"got {_fmt_shape(np.shape(axes))}"
+                f"{fn}: Expected `axes` to have shape (3,) or (..., k, 3), up to 3 axes (k from "
+                f"1 to 3), got {_fmt_shape(np.shape(axes))}."
             )
         k = ax.shape[-2]
         if a.ndim == 0:
             a = a[None]
         if a.shape[-1] != k:
             raise ValueError(
-                f"{fn}: argument `angles` must have shape (..., {k}) for {k} axes, got "
-                f"{_fmt_shape(a.shape)}"
+                f"{fn}: Expected `angles` to match number of axes, shape (..., {k}) for {k} "
+                f"axes, got {_fmt_shape(a.shape)}."
             )
-        batch = check_broadcast(fn, ("axes", "angles"), ax.shape[:-2], a.shape[:-1])
+        batch = _broadcast(
+            fn,
+            f"Expected `angles` to match the axes, got `angles` of batch shape "
+            f"{_fmt_shape(a.shape[:-1])} and `axes` of batch shape {_fmt_shape(ax.shape[:-2])}, "
+            "which do not broadcast.",
+            ax.shape[:-2],
+            a.shape[:-1],
+        )
         ax, a = common_float(ax, a)
         if k == 1:
             # One rotation about n / |n| (quat_normalize of (0, n): NaN for n = 0, as SciPy).
@@ -425,10 +506,8 @@ class Rotation(eqx.Module):
         _raise_if_not_orthogonal(fn, q, ax, a)
         return cls._new(q)
 
-    @classmethod
-    def identity(
-        cls, num: int | None = None, *, shape: int | tuple[int, ...] | None = None
-    ) -> Rotation:
+    @staticmethod
+    def identity(num: int | None = None, *, shape: int | tuple[int, ...] | None = None) -> Rotation:
         r"""The identity rotation(s): `Rotation.identity().wxyz == [1, 0, 0, 0]`.
 
         **Arguments:**
@@ -440,11 +519,12 @@ class Rotation(eqx.Module):
 
         A `Rotation` of shape `()` (single), `(num,)` or `shape`.
         """
-        return cls._new(quat_identity(_shape_arg("Rotation.identity", num, shape)))
+        # A staticmethod, as SciPy's: too many positional arguments then raise SciPy's
+        # TypeError ("takes from 0 to 1 positional arguments"), which counts no `cls`.
+        return Rotation._new(quat_identity(_shape_arg("Rotation.identity", num, shape)))
 
-    @classmethod
+    @staticmethod
     def random(
-        cls,
         num: int | None = None,
         rng=None,
         *,
@@ -469,11 +549,12 @@ class Rotation(eqx.Module):
 
         A `Rotation` of shape `()` (single), `(num,)` or `shape`.
         """
+        # A staticmethod, as SciPy's (see `identity`).
         batch = _shape_arg("Rotation.random", num, shape)
         if _is_jax_key(rng):
-            return cls._new(quat_random(rng, batch))
+            return Rotation._new(quat_random(rng, batch))
         sample = np.random.default_rng(rng).normal(size=batch + (4,))
-        return cls.from_quat(sample)
+        return Rotation.from_quat(sample)
 
     @classmethod
     def create_group(cls, group: object, axis: object = "Z") -> Rotation:
@@ -530,6 +611,7 @@ class Rotation(eqx.Module):
         """
         fn = "Rotation.align_vectors"
         flag = check_flag(fn, "return_sensitivity", return_sensitivity)
+        _check_align_shapes(fn, a, b, weights)
         concrete = _concrete(a, b, weights)
         if concrete:
             # SciPy's value errors, with its messages, before the function layer's NaN.
@@ -708,7 +790,16 @@ class Rotation(eqx.Module):
         order = _check_order(fn, order)
         degrees = check_flag(fn, "degrees", degrees)
         suppress = check_flag(fn, "suppress_warnings", suppress_warnings)
-        ax = float_input(fn, "axes", axes, (3, 3))
+        ax = as_float(axes, "axes", fn=fn)
+        _expect_shape(fn, "`axes` (3 axes as rows)", ax, (3, 3))
+        _broadcast(
+            fn,
+            f"Expected `axes` to match number of rotations, got `axes` of batch shape "
+            f"{_fmt_shape(ax.shape[:-2])} for rotations of shape {_fmt_shape(self.shape)}, "
+            "which do not broadcast.",
+            ax.shape[:-2],
+            self.shape,
+        )
         angles = quat_to_davenport(self.wxyz, ax, order=order, degrees=degrees)
         _raise_if_not_orthogonal(fn, angles, ax, self.wxyz)
         if not suppress and _concrete(angles, ax):
@@ -739,8 +830,18 @@ class Rotation(eqx.Module):
         """
         fn = "Rotation.apply"
         inverse = check_flag(fn, "inverse", inverse)
-        v = float_input(fn, "vectors", vectors, (3,))
-        check_broadcast(fn, ("rotation", "vectors"), self.shape, v.shape[:-1])
+        v = as_float(vectors, "vectors", fn=fn)
+        if v.ndim == 0 or v.shape[-1] != 3:
+            raise ValueError(
+                f"{fn}: Expected input of shape (..., 3) as `vectors`, got {_fmt_shape(v.shape)}."
+            )
+        _broadcast(
+            fn,
+            f"Cannot broadcast {_fmt_shape(self.shape)} rotations to {_fmt_shape(v.shape[:-1])} "
+            f"vectors (`vectors` of shape {_fmt_shape(v.shape)}).",
+            self.shape,
+            v.shape[:-1],
+        )
         q = quat_conjugate(self.wxyz) if inverse else self.wxyz
         return quat_rotate(q, v)
 
@@ -750,7 +851,13 @@ class Rotation(eqx.Module):
         """
         if not isinstance(other, Rotation):
             return NotImplemented
-        check_broadcast("Rotation.__mul__", ("self", "other"), self.shape, other.shape)
+        _broadcast(
+            "Rotation.__mul__",
+            f"Cannot broadcast {_fmt_shape(self.shape)} rotations in first (`self`) to "
+            f"{_fmt_shape(other.shape)} rotations in second object (`other`).",
+            self.shape,
+            other.shape,
+        )
         q = quat_multiply(self.wxyz, other.wxyz)
         return type(self)._new(quat_canonicalize(quat_normalize(q)))
 
@@ -828,7 +935,13 @@ class Rotation(eqx.Module):
             atol = _APPROX_EQUAL_ATOL
         elif degrees:
             atol = jnp.deg2rad(atol)
-        check_broadcast(fn, ("self", "other"), self.shape, other.shape)
+        _broadcast(
+            fn,
+            f"Expected broadcastable shapes in both rotations, got `self` of shape "
+            f"{_fmt_shape(self.shape)} and `other` of shape {_fmt_shape(other.shape)}.",
+            self.shape,
+            other.shape,
+        )
         return quat_distance(self.wxyz, other.wxyz) < atol
 
     def mean(self, weights: RealArrayLike | None = None, axis=None) -> Rotation:
@@ -869,7 +982,12 @@ class Rotation(eqx.Module):
             w = jnp.ones(batch, q.dtype)
         else:
             w = float_input(fn, "weights", weights)
-            check_broadcast(fn, ("rotations", "weights"), batch, w.shape)
+            bad = (
+                f"Expected `weights` to be broadcastable to rotation shape {_fmt_shape(batch)}, "
+                f"got {_fmt_shape(w.shape)}."
+            )
+            if _broadcast(fn, bad, batch, w.shape) != batch:
+                raise ValueError(f"{fn}: {bad}")
             if _concrete(w) and np.any(np.asarray(w) < 0):
                 raise ValueError(f"{fn}: `weights` must be non-negative.")
             q, w = common_float(q, w)
