@@ -251,8 +251,9 @@ class Rotation(eqx.Module):
     `from_quat`, a matrix with $\det \le 0$ in `from_matrix`, a negative weight in
     `mean`), `Rotation` raises the same error class when the input is concrete, and gives
     NaN when it is traced (under `jit`, `vmap`, `grad`), following jaxrot's rule. Wrong
-    shapes raise `ValueError` at trace time, naming the method, the argument, the
-    expected and the received shape.
+    shapes raise `ValueError` at trace time, in SciPy's words after the method's name,
+    with the argument, the expected and the received shape
+    (``Rotation.from_quat: Expected `quat` to have shape (..., 4), got (1, 5).``).
 
     **Deliberate differences from SciPy.** jaxrot stores the canonical quaternion
     ($w \ge 0$), so `as_quat(canonical=False)` returns it too (SciPy returns the sign it
@@ -264,8 +265,7 @@ class Rotation(eqx.Module):
     sign; `copy` has no effect (JAX arrays are immutable). `r[i] = p` rebinds
     `r.wxyz` to `r.wxyz.at[i].set(p.wxyz)`: no array is mutated, and other references to
     the old array keep it. `reduce` returns canonical quaternions and
-    `create_group` canonical elements (SciPy's may have the other sign); shape errors
-    (e.g. in `from_davenport`, `align_vectors`) are jaxrot's messages, not SciPy's;
+    `create_group` canonical elements (SciPy's may have the other sign);
     `align_vectors` also takes batches of problems, shape `(..., N, 3)`.
     """
 
