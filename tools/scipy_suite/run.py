@@ -106,6 +106,9 @@ def run(work: pathlib.Path, extra: list[str], *, control: bool) -> dict[str, str
     cmd = [sys.executable, "-m", "pytest", "-p", "scipy.conftest", "-p", "no:cacheprovider"]
     cmd += [
         "-q",
+        # two workers, as the 2-core CI machine has (pytest-xdist is a test extra)
+        "-n",
+        "2",
         "-W",
         "ignore",
         "--continue-on-collection-errors",
