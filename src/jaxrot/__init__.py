@@ -16,12 +16,14 @@ from ._fitting._closed_form import horn, kabsch, umeyama
 from ._fitting._degeneracy import fit_is_degenerate
 from ._fitting._solve import fit_rotation
 from ._fitting._status import FitResult, FitStatus
+from ._lie._se3 import se3_exp, se3_log
 from ._lie._so3 import (
     so3_left_jacobian,
     so3_left_jacobian_inv,
     so3_right_jacobian,
     so3_right_jacobian_inv,
 )
+from ._objects._rigid_transform import RigidTransform
 from ._objects._rotation import Rotation
 from ._objects._slerp import Slerp
 from ._representations._axis_angle import (
@@ -95,6 +97,7 @@ __all__ = [
     "FitResult",
     "FitStatus",
     "align_vectors",
+    "RigidTransform",
     "Rotation",
     "Slerp",
     "axis_angle_to_matrix",
@@ -162,6 +165,8 @@ __all__ = [
     "ry",
     "rz",
     "singular_values",
+    "se3_exp",
+    "se3_log",
     "skew",
     "small_angle_matrix",
     "so2_angle",

@@ -2,5 +2,6 @@
 of their own).
 
 Files: `_rotation` (`Rotation`, SciPy's `scipy.spatial.transform.Rotation` interface on
-jaxrot's functions), `_slerp` (`Slerp`, SciPy's `Slerp`).
+jaxrot's functions), `_slerp` (`Slerp`, SciPy's `Slerp`), `_rigid_transform`
+(`RigidTransform`, SciPy's `RigidTransform`).
 """
