@@ -55,6 +55,13 @@ def _davenport_axes(rng, shape):
     return axes * rng.uniform(0.5, 2.0, size=shape + (3, 1))
 
 
+def _transform(rng, shape):
+    """4x4 homogeneous rigid transforms [[R, t], [0, 0, 0, 1]]."""
+    R = _quat_to_matrix(_unit(rng.normal(size=shape + (4,))))
+    top = np.concatenate([R, rng.normal(size=shape + (3, 1))], -1)
+    return np.concatenate([top, np.broadcast_to([[0.0, 0.0, 0.0, 1.0]], shape + (1, 4))], -2)
+
+
 def _so2(a):
     c, s = np.cos(a), np.sin(a)
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
@@ -91,6 +98,9 @@ KINDS = {
     # `dst` of a fit: the `points` of the same seed, rotated (plus noise).
     "rotated_points": Kind((5, 3), lambda rng, s: _points_and_rotated(rng, s)[1]),
     "jacobian": Kind((9, 3), lambda rng, s: rng.normal(size=s + (9, 3))),
+    # SE(3): tangent vectors (rho, phi), rotation angles below pi, and 4x4 transforms.
+    "tangent": Kind((6,), lambda rng, s: rng.uniform(-1.5, 1.5, size=s + (6,))),
+    "transform": Kind((4, 4), _transform),
     # Davenport axes (rows): consecutive ones orthogonal.
     "axes": Kind((3, 3), _davenport_axes),
 }
@@ -187,6 +197,7 @@ F33, F3, F4, F = (3, 3), (3,), (4,), ()
 # programs); their batch shapes, jit and vmap are tested here:
 JACOBIAN_BATCHES = "batches: test_jacobian::test_batch_shapes_jit_vmap_and_dtypes"
 FIT_BATCHES = "batches: test_fitting_classes::test_batch_shapes"
+SE3 = "batches: test_se3::test_batches_jit_vmap_and_float32"
 
 ENTRIES = [
     # linalg
@@ -297,6 +308,8 @@ ENTRIES = [
     Entry("so3_left_jacobian_inv", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
     Entry("so3_right_jacobian", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
     Entry("so3_right_jacobian_inv", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    Entry("se3_exp", (_a("tangent", "tangent", "(..., 6)"),), ((4, 4),), batch=False, note=SE3),
+    Entry("se3_log", (_a("T", "transform", "(..., 4, 4)"),), ((6,),), batch=False, note=SE3),
     Entry("singular_values", (_a("J", "jacobian"),), (F3,), batch=False, note=JACOBIAN_BATCHES),
     Entry(
         "numerical_rank",
@@ -365,6 +378,7 @@ CLASSES = (
     "EulerIdentification",
     "FitResult",
     "FitStatus",
+    "RigidTransform",
     "Rotation",
     "Slerp",
 )

@@ -25,6 +25,8 @@ BAD = {  # expected trailing shape -> (a wrong input, the shape string it must r
     "(..., 2, 2)": (np.zeros((3, 3)), "(3, 3)"),
     "(..., n, n)": (np.zeros((3, 2)), "(3, 2)"),
     "(..., N, 4)": (np.zeros(3), "(3,)"),
+    "(..., 6)": (np.zeros((2, 3)), "(2, 3)"),
+    "(..., 4, 4)": (np.zeros((3, 3)), "(3, 3)"),
 }
 
 # Every array argument of the registry with a trailing shape: (function, its valid example

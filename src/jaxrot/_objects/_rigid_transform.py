@@ -18,6 +18,7 @@ from .._numerics._checks import (
     RealArrayLike,
     _fmt_shape,
     as_float,
+    broadcast_batch,
     check_flag,
     common_float,
 )
@@ -147,7 +148,8 @@ class RigidTransform(eqx.Module):
     def _parts_of_matrix(fn: str, matrix, normalize: bool):
         M = _input(fn, "matrix", matrix, (4, 4))
         last = M[..., 3, :]
-        ok = jnp.all(last == jnp.asarray([0.0, 0.0, 0.0, 1.0], M.dtype), axis=-1)
+        unit_row = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 0.0, 1.0], M.dtype), last.shape)
+        ok = jnp.all(last == unit_row, axis=-1)
         if _concrete(ok) and not bool(np.all(np.asarray(ok))):
             bad = np.asarray(~ok)
             idx = tuple(int(i[0]) for i in np.nonzero(bad)) if bad.ndim else ()
@@ -437,6 +439,7 @@ class RigidTransform(eqx.Module):
                 f"{_fmt_shape(self.shape)}, `vector` of shape {_fmt_shape(v.shape)}"
             ) from None
         q, t, v = common_float(self.wxyz, self.translation, v)
+        q, t, v = broadcast_batch(fn, ("transform", "translation", "vector"), (q, t, v), (1, 1, 1))
         if inverse:
             return quat_rotate(quat_conjugate(q), v - t)
         return quat_rotate(q, v) + t
@@ -456,8 +459,10 @@ class RigidTransform(eqx.Module):
         """
         if not isinstance(other, RigidTransform):
             return NotImplemented
-        _broadcast_to("RigidTransform.__mul__", (self.shape, other.shape))
+        fn = "RigidTransform.__mul__"
+        _broadcast_to(fn, (self.shape, other.shape))
         qa, ta, qb, tb = common_float(self.wxyz, self.translation, other.wxyz, other.translation)
+        qa, ta, qb, tb = broadcast_batch(fn, ("a", "a", "b", "b"), (qa, ta, qb, tb), (1,) * 4)
         q = quat_canonicalize(quat_normalize(quat_multiply(qa, qb)))
         return RigidTransform._new(q, quat_rotate(qa, tb) + ta)
 
@@ -539,6 +544,8 @@ class RigidTransform(eqx.Module):
                     f"{fn}: Expected `weights` to match transform shape, got shape "
                     f"{_fmt_shape(w.shape)} for {_fmt_shape(self.shape)} transformations."
                 )
+            if _concrete(w) and np.any(np.asarray(w) < 0):
+                raise ValueError(f"{fn}: `weights` must be non-negative.")
             w = w.reshape(batch)
         else:
             w = None
