@@ -74,6 +74,7 @@ nav:
       - Rotation groups and symmetry: groups.md
       - MRPs, Davenport angles, shortest arc: mrp_davenport.md
   - Rotation objects (SciPy's interface): rotation.md
+  - Rigid transforms and SE(3): rigid_transform.md
   - Coming from SciPy: scipy.md
   - Choosing a parameterisation: choosing.md
   - Gradients and gimbal lock: gradients.md

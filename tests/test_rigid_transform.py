@@ -33,6 +33,7 @@ def _inputs(shape, seed):
         "v": rng.normal(size=shape + (3,)),
         "c": rng.uniform(-1.5, 1.5, size=shape + (6,)),
         "w": rng.uniform(0.1, 1.0, size=shape),
+        "dq": rng.normal(size=shape + (8,)),  # neither unit nor orthogonal: normalised
     }
 
 
@@ -66,6 +67,7 @@ def _ours(x):
         "from_dual_sf": RigidTransform.from_dual_quat(
             a.as_dual_quat(scalar_first=True), scalar_first=True
         ).as_matrix(),
+        "from_dual_raw": RigidTransform.from_dual_quat(x["dq"]).as_matrix(),
         "components": RigidTransform.from_components(t_back, r_back).as_matrix(),
         "wxyz": a.wxyz,
         "mean": a.mean().as_matrix(),
@@ -90,6 +92,7 @@ def _scipy(x):
         "exp_coords": a.as_exp_coords(),
         "from_exp": SciPyRigidTransform.from_exp_coords(x["c"]).as_matrix(),
         "dual": a.as_dual_quat(),
+        "from_dual_raw": SciPyRigidTransform.from_dual_quat(x["dq"]).as_matrix(),
         "mean": a.mean().as_matrix(),
     }
     # Powers: against expm(n logm(M)); SciPy's compiled backend is off by up to 3e-8 there.

@@ -30,7 +30,9 @@ SECTIONS = {
     "jaxrot._fitting._solve": "Fitting rotations to points",
     "jaxrot._fitting._status": "Fitting rotations to points",
     "jaxrot._fitting._degeneracy": "Fitting rotations to points",
+    "jaxrot._lie._se3": "SE(3): exponential and logarithm",
     "jaxrot._objects._rotation": "Rotation objects",
+    "jaxrot._objects._rigid_transform": "Rigid transforms",
     "jaxrot._tools._detective": "Convention detective",
     "jaxrot._tools._interop": "Interop (SciPy, jaxlie)",
 }
