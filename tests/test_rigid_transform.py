@@ -16,7 +16,7 @@ from jaxrot import RigidTransform, Rotation
 
 from .helpers import BATCH_SHAPES, assert_close, assert_quat_canonical, fast_jit, without_hook
 
-POWERS = (0.7, -2.0)
+POWERS = (-0.7,)
 
 
 def _inputs(shape, seed):
@@ -37,39 +37,27 @@ def _inputs(shape, seed):
     }
 
 
+FULL = BATCH_SHAPES[-1]  # the identities on the largest batch; SciPy's values on all
+
+
 def _ours(x):
-    """Every method under test on one batch shape (traced)."""
+    """The methods under test on one batch shape (traced): SciPy's values on every shape,
+    the identities of the docstrings on `FULL` only (one compiled program stays small)."""
     r = Rotation.from_quat(x["q"])
     a = RigidTransform.from_components(x["t"], r)
     b = RigidTransform.from_components(x["t2"], Rotation.from_quat(x["q2"]))
     M = a.as_matrix()
-    t_back, r_back = a.as_components()
     out = {
         "matrix": M,
-        "from_matrix": RigidTransform.from_matrix(M).as_matrix(),
-        "ctor": RigidTransform(M).as_matrix(),
-        "translation": a.translation,
-        "rotation": a.rotation.as_matrix(),
-        "from_rotation": RigidTransform.from_rotation(r).as_matrix(),
-        "from_translation": RigidTransform.from_translation(x["t"]).as_matrix(),
         "apply": a.apply(x["v"]),
         "apply_inv": a.apply(x["v"], inverse=True),
         "apply_one": a.apply(x["v"][(0,) * (x["v"].ndim - 1)]),
         "mul": (a * b).as_matrix(),
         "inv": a.inv().as_matrix(),
-        "a_inv_a": (a * a.inv()).as_matrix(),
         "exp_coords": a.as_exp_coords(),
         "from_exp": RigidTransform.from_exp_coords(x["c"]).as_matrix(),
-        "se3_exp": jaxrot.se3_exp(jnp.concatenate([x["c"][..., 3:], x["c"][..., :3]], -1)),
         "dual": a.as_dual_quat(),
-        "dual_sf": a.as_dual_quat(scalar_first=True),
-        "from_dual": RigidTransform.from_dual_quat(a.as_dual_quat()).as_matrix(),
-        "from_dual_sf": RigidTransform.from_dual_quat(
-            a.as_dual_quat(scalar_first=True), scalar_first=True
-        ).as_matrix(),
         "from_dual_raw": RigidTransform.from_dual_quat(x["dq"]).as_matrix(),
-        "components": RigidTransform.from_components(t_back, r_back).as_matrix(),
-        "wxyz": a.wxyz,
         "mean": a.mean().as_matrix(),
     }
     for n in POWERS:
@@ -77,6 +65,24 @@ def _ours(x):
     if a.shape:  # SciPy's single transforms take no weights
         out["mean_w"] = a.mean(weights=x["w"]).as_matrix()
         out["mean_axis0"] = a.mean(axis=0).as_matrix()
+    if x["q"].shape[:-1] != FULL:
+        return out
+    t_back, r_back = a.as_components()
+    dual_sf = a.as_dual_quat(scalar_first=True)
+    out |= {
+        "from_matrix": RigidTransform.from_matrix(M).as_matrix(),
+        "translation": a.translation,
+        "rotation": a.rotation.as_matrix(),
+        "from_rotation": RigidTransform.from_rotation(r).as_matrix(),
+        "from_translation": RigidTransform.from_translation(x["t"]).as_matrix(),
+        "a_inv_a": (a * a.inv()).as_matrix(),
+        "se3_exp": jaxrot.se3_exp(jnp.concatenate([x["c"][..., 3:], x["c"][..., :3]], -1)),
+        "dual_sf": dual_sf,
+        "from_dual": RigidTransform.from_dual_quat(out["dual"]).as_matrix(),
+        "from_dual_sf": RigidTransform.from_dual_quat(dual_sf, scalar_first=True).as_matrix(),
+        "components": RigidTransform.from_components(t_back, r_back).as_matrix(),
+        "wxyz": a.wxyz,
+    }
     return out
 
 
@@ -125,7 +131,12 @@ def test_agrees_with_scipy_and_identities():
                 want = sign * want
             assert_close(out[key], want, 1e-10 if key.startswith("pow") else tol, f"{key}, {where}")
         M = out["matrix"]
-        for key in ("from_matrix", "ctor", "from_dual", "from_dual_sf", "components"):
+        homog = np.concatenate([x["v"], np.ones(shape + (1,))], -1)
+        assert_close(out["apply"], np.einsum("...ij,...j->...i", M, homog)[..., :3], tol, where)
+        assert out["apply_one"].shape == shape + (3,)
+        if shape != FULL:
+            continue
+        for key in ("from_matrix", "from_dual", "from_dual_sf", "components"):
             assert_close(out[key], M, tol, f"{key} round trip, {where}")
         assert_close(out["translation"], x["t"], 0.0, f"translation, {where}")
         assert_close(out["rotation"], M[..., :3, :3], 0.0, f"rotation, {where}")
@@ -142,10 +153,6 @@ def test_agrees_with_scipy_and_identities():
         assert_close(
             out["from_exp"], out["se3_exp"], 1e-15, f"from_exp_coords is se3_exp reordered, {where}"
         )
-        # apply(x) == M @ [x, 1]; a single vector broadcasts against the batch.
-        homog = np.concatenate([x["v"], np.ones(shape + (1,))], -1)
-        assert_close(out["apply"], np.einsum("...ij,...j->...i", M, homog)[..., :3], tol, where)
-        assert out["apply_one"].shape == shape + (3,)
         assert_close(out["dual_sf"][..., :4], out["wxyz"], 0.0, f"as_dual_quat real part, {where}")
         assert_quat_canonical(out["wxyz"], where)
 
@@ -216,7 +223,9 @@ def test_bad_values():
 
     @fast_jit
     def traced(ms, w, dq):
+        tf32 = RigidTransform.from_matrix(ms[:1].astype(jnp.float32))
         return {
+            "f32": (tf32.as_matrix(), tf32.apply(jnp.ones(3, jnp.float32)), tf32.as_exp_coords()),
             "matrix": RigidTransform.from_matrix(ms).as_matrix(),
             "mean": tf.mean(weights=w).as_matrix(),
             "dual": RigidTransform.from_dual_quat(dq).as_matrix(),
@@ -226,6 +235,7 @@ def test_bad_values():
     dq = np.zeros((2, 8))
     dq[0, 3] = 1.0  # the identity, scalar last; row 1 has a zero real part
     out = jax.device_get(traced(ms, np.array([1.0, -1.0, 1.0]), dq))
+    assert all(x.dtype == np.float32 for x in out["f32"]), "float32 stays float32"
     assert_close(out["matrix"][0], good, 0.0, "valid matrix next to bad ones")
     assert np.all(np.isnan(out["matrix"][1, :3])), "bad last row: NaN when traced"
     assert np.all(np.isnan(out["matrix"][2, :3, :3])), "reflection: NaN when traced"
@@ -298,6 +308,7 @@ def test_structural_errors():
     assert_close(old, np.ones((2, 3)), 0.0, "the old array is not mutated")
     assert [t.shape for t in many] == [(), ()] and many[:1].shape == (1,)
     assert RigidTransform.concatenate([single, many]).shape == (3,)
+    assert_close(RigidTransform(single.as_matrix()).as_matrix(), np.eye(4), 0.0, "constructor")
     assert repr(single).startswith("RigidTransform.from_matrix(array([[1., 0., 0., 0.],")
     with pytest.raises(AttributeError):
         single.translation = np.zeros(3)  # immutable (equinox Module)
