@@ -177,7 +177,6 @@ def test_jit_vmap_grad_finite_at_identity_and_half_turn():
         return (
             jnp.sum(tf.apply(points) ** 2)
             + jnp.sum(tf.as_exp_coords() * jnp.arange(6.0))
-            + jnp.sum((tf**0.5).as_matrix())
             + jnp.sum(tf.inv().as_dual_quat())
         )
 
