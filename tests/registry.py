@@ -366,6 +366,7 @@ CLASSES = (
     "FitResult",
     "FitStatus",
     "Rotation",
+    "RotationSpline",
     "Slerp",
 )
 

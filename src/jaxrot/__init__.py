@@ -24,6 +24,7 @@ from ._lie._so3 import (
 )
 from ._objects._rotation import Rotation
 from ._objects._slerp import Slerp
+from ._objects._spline import RotationSpline
 from ._representations._axis_angle import (
     axis_angle_to_matrix,
     axis_angle_to_quat,
@@ -96,6 +97,7 @@ __all__ = [
     "FitStatus",
     "align_vectors",
     "Rotation",
+    "RotationSpline",
     "Slerp",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
