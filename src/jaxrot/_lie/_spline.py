@@ -18,13 +18,13 @@ import jax.numpy as jnp
 from jax import lax
 
 from .._representations._axis_angle import quat_to_rotvec, rotvec_to_quat
+from .._representations._linalg import _cross
 from .._representations._quaternion import quat_canonicalize, quat_conjugate, quat_multiply
 from ._so3 import so3_right_jacobian, so3_right_jacobian_inv
 
-# SciPy's iteration (RotationSpline.MAX_ITER, TOL): at most 10 sweeps, stopped when every
-# rate changes by less than 1e-9 (1 + |rate|).
+# SciPy's iteration count (RotationSpline.MAX_ITER); SciPy stops earlier, once every rate
+# changes by less than 1e-9 (1 + |rate|) in a sweep.
 _SWEEPS = 10
-_TOL = 1e-9
 
 
 def _matvec(M, v):
@@ -47,6 +47,16 @@ def _jr_derivative_term(v, v_dot):
     return d
 
 
+def _inv3(M):
+    """The inverse of 3x3 matrices (..., 3, 3) by cofactors: M C = det(M) I for C of
+    columns r1 x r2, r2 x r0, r0 x r1 (r_i the rows). Elementwise, so cheap to compile;
+    accurate here, where every block inverted is well conditioned (see below)."""
+    r0, r1, r2 = M[..., 0, :], M[..., 1, :], M[..., 2, :]
+    c = jnp.stack([_cross(r1, r2), _cross(r2, r0), _cross(r0, r1)], axis=-1)
+    det = jnp.sum(r0 * c[..., 0], axis=-1)
+    return c / det[..., None, None]
+
+
 def _block_tridiagonal_factor(L, D, U):
     """Block Thomas elimination (no pivoting) of the system with sub-diagonal blocks L,
     diagonal blocks D and super-diagonal blocks U, each (m, 3, 3) (L[0] and U[-1] unused).
@@ -58,7 +68,7 @@ def _block_tridiagonal_factor(L, D, U):
 
     def step(c_prev, blocks):
         lk, dk, uk = blocks
-        s_inv = jnp.linalg.inv(dk - lk @ c_prev)
+        s_inv = _inv3(dk - lk @ c_prev)
         return s_inv @ uk, (s_inv, s_inv @ uk)
 
     _, (s_inv, c) = lax.scan(step, jnp.zeros_like(D[0]), (L, D, U))
@@ -106,23 +116,20 @@ def _key_rates(dt, rotvecs):
     # β_{k-1} = (d/dt J_r)(θ_{k-1}) θ̇ at the end of piece k - 1, θ̇ = J_r⁻¹(θ_{k-1}) ω_k.
     L = 2.0 * jr[:-1] * inv_dt[:-1, None, None]
     U = 2.0 * jr_inv[1:] * inv_dt[1:, None, None]
-    eye = jnp.eye(3, dtype=rotvecs.dtype)
+    eye = jnp.eye(3, dtype=rotvecs.dtype)[None]
     D = 4.0 * (inv_dt[:-1] + inv_dt[1:])[:, None, None] * eye
     base = 6.0 * (rotvecs[:-1] * inv_dt[:-1, None] ** 2 + rotvecs[1:] * inv_dt[1:, None] ** 2)
     base = base.at[0].add(-_matvec(L[0], w_first))
     base = base.at[-1].add(-_matvec(U[-1], w_last))
     s_inv, c = _block_tridiagonal_factor(L, D, U)
 
-    def sweep(carry, _):
-        w, done = carry
+    def sweep(w, _):
         beta = _jr_derivative_term(rotvecs[:-1], _matvec(jr_inv[:-1], w))
-        new = _block_tridiagonal_solve(L, s_inv, c, base - beta)
-        converged = jnp.all(jnp.abs(new - w) < _TOL * (1.0 + jnp.abs(new)))
-        # A fixed number of sweeps (differentiable); those after SciPy's stop change nothing.
-        return (jnp.where(done, w, new), done | converged), None
+        return _block_tridiagonal_solve(L, s_inv, c, base - beta), None
 
-    start = (mean_rates[:-1], jnp.zeros((), dtype=bool))
-    (w, _), _ = lax.scan(sweep, start, None, length=_SWEEPS)
+    # Always all sweeps: the rates are then a smooth function of the keys and times (no
+    # jump where a stopping test would flip), and within SciPy's tolerance of its rates.
+    w, _ = lax.scan(sweep, mean_rates[:-1], None, length=_SWEEPS)
     rates = jnp.concatenate([w_first[None], w])
     rotvec_dots = _matvec(jr_inv, jnp.concatenate([w, w_last[None]]))
     return rates, rotvec_dots

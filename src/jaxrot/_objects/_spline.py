@@ -37,14 +37,20 @@ class RotationSpline(eqx.Module):
 
     SciPy's interface and semantics (1.17): `RotationSpline(times, rotations)`, then
     `spline(times, order)`. The rates solve SciPy's block-tridiagonal system (block
-    Thomas elimination) inside SciPy's fixed-point iteration (10 sweeps, converged ones
-    kept), so the spline is a pytree, differentiable under `jit`, `vmap` and `grad` in the
+    Thomas elimination) inside SciPy's fixed-point iteration, always its 10 sweeps (SciPy
+    stops once the rates change by less than 1e-9 relative), so the spline is a smooth
+    function of its inputs: a pytree, differentiable under `jit`, `vmap` and `grad` in the
     key rotations, the key times and the query times.
 
     **Bad values** follow `Rotation`'s rule: where SciPy raises `ValueError` (key times
     not strictly increasing), `RotationSpline` raises it for concrete input and gives NaN
     when traced. Query times outside `[times[0], times[-1]]` extrapolate the first and
-    last cubic, as SciPy does. Wrong types and shapes raise at trace time.
+    last cubic, as SciPy does; a NaN query time gives NaN (SciPy raises there, on the zero
+    quaternion it makes of it). Wrong types and shapes raise at trace time.
+
+    **Convergence:** SciPy's 10 sweeps converge when consecutive keys are not too far
+    apart; where they do not (pieces of nearly half a turn), SciPy's acceleration, and so
+    this one, has small jumps at the keys next to those pieces.
 
     **Arguments:**
 
