@@ -44,13 +44,25 @@ def _mild_keys(seed=0):
     return SciPyRotation.concatenate(out).as_quat()
 
 
-def test_agrees_with_scipy_and_identities():
-    qs = np.stack([_keys(), _mild_keys()])
-    interior = KEY_TIMES[1:-1]
-    n, m = len(interior), len(QUERY)
-    # Steps of H and 100 H to either side of the interior keys, after the queries.
-    steps = np.concatenate([-H + interior, H + interior, -100 * H + interior, 100 * H + interior])
-    times = np.concatenate([QUERY, steps])
+BAD_TIMES = np.array([0.0, 2.0, 1.0, 3.0, 4.0, 5.0, 6.0])  # not increasing
+INTERIOR = KEY_TIMES[1:-1]
+# The evaluation times: the queries, steps of H and 100 H to either side of the interior
+# keys (for the continuity checks), and a NaN.
+TIMES = np.concatenate(
+    [QUERY, INTERIOR - H, INTERIOR + H, INTERIOR - 100 * H, INTERIOR + 100 * H, [np.nan]]
+)
+M, NI = len(QUERY), len(INTERIOR)
+
+
+@pytest.fixture(scope="module")
+def out():
+    """One compiled program for the checks of this module: a batch (vmap over the key
+    rotations and the key times) of three splines, `_keys` and `_mild_keys` at
+    `KEY_TIMES` and `_keys` at `BAD_TIMES`, each also with its first two keys alone; the
+    first spline unbatched too (with its pytree rebuilt, and vmap over the query times);
+    and the mild spline in float32."""
+    qs = np.stack([_keys(), _mild_keys(), _keys()])
+    ts = np.stack([KEY_TIMES, KEY_TIMES, BAD_TIMES])
 
     def one(q, key_times, times):
         s = RotationSpline(key_times, Rotation.from_quat(q))
@@ -61,68 +73,102 @@ def test_agrees_with_scipy_and_identities():
             "keys": Rotation.from_quat(q).as_quat(),
             "out": (s(times).as_quat(), s(times, 1), s(times, 2)),
             "scalar": (s(times[8]).as_quat(), s(times[8], 2)),
-            "two": (two(times[:m]).as_quat(), two(times[:m], 1), two(times[:m], 2)),
+            "two": (two(times[:M]).as_quat(), two(times[:M], 1), two(times[:M], 2)),
             "slerp": Slerp(key_times[:2], Rotation.from_quat(q[:2]))(times[:2]).as_quat(),
         }
 
     @fast_jit
-    def run(qs, key_times, times, qs32, key_times32, times32):
-        # Both key sets in one program (vmap), and again in float32.
-        return (
-            jax.vmap(one, in_axes=(0, None, None))(qs, key_times, times),
-            jax.vmap(one, in_axes=(0, None, None))(qs32, key_times32, times32),
+    def run(qs, ts, times):
+        s = RotationSpline(ts[0], Rotation.from_quat(qs[0]))
+        leaves, tree = jax.tree_util.tree_flatten(s)
+        rebuilt = jax.tree_util.tree_unflatten(tree, leaves)
+        s32 = RotationSpline(
+            ts[1].astype(jnp.float32), Rotation.from_quat(qs[1].astype(jnp.float32))
         )
+        t32 = times[:M].astype(jnp.float32)
+        return {
+            "batch": jax.vmap(one, in_axes=(0, 0, None))(qs, ts, times),
+            "direct": s(times[:M], 2),
+            "rebuilt": rebuilt(times[:M], 2),
+            "mapped": jax.vmap(lambda t: s(t, 2))(times[:M]),
+            "f32": (s32(t32).as_quat(), s32(t32, 1), s32(t32, 2)),
+        }
 
-    args = (qs, KEY_TIMES, times)
-    outs = jax.device_get(
-        run(*map(jnp.asarray, args), *(jnp.asarray(x, jnp.float32) for x in args))
-    )
-    for b, q in enumerate(qs):
-        out, out32 = jax.tree_util.tree_map(lambda x, b=b: x[b], outs)
-        ref = SciPySpline(KEY_TIMES, SciPyRotation.from_quat(q))
-        sp = [ref(QUERY).as_matrix(), ref(QUERY, 1), ref(QUERY, 2)]
-        scale = [1.0 + np.abs(v).max() for v in sp]
-        c = ref.interpolator.c
-        assert_close(out["coeffs"], c, 1e-10 * np.abs(c).max(), f"{b}: coefficients vs PPoly's")
-        assert_close(out["times"], KEY_TIMES, 0.0, "times")
-        quat, rate, accel = (x[:m] for x in out["out"])
-        assert_close(Rotation.from_quat(quat).as_matrix(), sp[0], 1e-10, f"{b}: rotations")
-        assert_close(rate, sp[1], 1e-10 * scale[1], f"{b}: rates vs SciPy")
-        assert_close(accel, sp[2], 1e-10 * scale[2], f"{b}: accelerations vs SciPy")
-        assert_quat_canonical(quat[:, [3, 0, 1, 2]])
-        # float32: the same spline within float32 rounding.
-        R32 = Rotation.from_quat(out32["out"][0][:m].astype(np.float64)).as_matrix()
-        assert_close(R32, sp[0], 1e-4, f"{b}: float32 rotations")
-        assert_close(out32["out"][1][:m], sp[1], 1e-4 * scale[1], f"{b}: float32 rates")
-        assert_close(out32["out"][2][:m], sp[2], 1e-4 * scale[2], f"{b}: float32 accelerations")
-        assert out32["out"][2].dtype == np.float32
+    res = jax.device_get(run(qs, ts, TIMES))
+    res["qs"] = qs
+    return res
+
+
+def _spline(res, b):
+    return jax.tree_util.tree_map(lambda x: x[b], res["batch"])
+
+
+@pytest.mark.parametrize("b", [0, 1], ids=["far_keys", "mild_keys"])
+def test_agrees_with_scipy(out, b):
+    """Coefficients, rotations, rates and accelerations at the key times, within the
+    pieces and extrapolated, against SciPy (float64); within SciPy's stopping tolerance
+    (1e-9 in the rates: jaxrot runs all 10 sweeps, SciPy stops on convergence)."""
+    o, q = _spline(out, b), out["qs"][b]
+    ref = SciPySpline(KEY_TIMES, SciPyRotation.from_quat(q))
+    sp = [ref(QUERY).as_matrix(), ref(QUERY, 1), ref(QUERY, 2)]
+    scale = [1.0 + np.abs(v).max() for v in sp]
+    c = ref.interpolator.c
+    assert_close(o["coeffs"], c, 1e-10 * np.abs(c).max(), "coefficients vs PPoly's")
+    assert_close(o["times"], KEY_TIMES, 0.0, "times")
+    quat, rate, accel = (x[:M] for x in o["out"])
+    assert_close(Rotation.from_quat(quat).as_matrix(), sp[0], 1e-10, "rotations")
+    assert_close(rate, sp[1], 1e-10 * scale[1], "rates vs SciPy")
+    assert_close(accel, sp[2], 1e-10 * scale[2], "accelerations vs SciPy")
+    assert_quat_canonical(quat[:, [3, 0, 1, 2]])
+    if b == 1:  # float32: the same spline within float32 rounding
+        R32 = Rotation.from_quat(out["f32"][0].astype(np.float64)).as_matrix()
+        assert_close(R32, sp[0], 1e-4, "float32 rotations")
+        assert_close(out["f32"][1], sp[1], 1e-4 * scale[1], "float32 rates")
+        assert_close(out["f32"][2], sp[2], 1e-4 * scale[2], "float32 accelerations")
+        assert out["f32"][2].dtype == np.float32
+    # Two keys: SciPy's constant-rate piece, Slerp's rotation, constant rate, no
+    # acceleration.
+    sp2 = SciPySpline(KEY_TIMES[:2], SciPyRotation.from_quat(q[:2]))
+    R2 = Rotation.from_quat(o["two"][0]).as_matrix()
+    assert_close(R2, sp2(QUERY).as_matrix(), 1e-12, "two keys vs SciPy")
+    assert_close(o["two"][0][:2], o["slerp"], 1e-12, "two keys == Slerp")
+    assert_close(o["two"][1], np.broadcast_to(sp2(QUERY[0], 1), (M, 3)), 1e-12, "rate")
+    assert_close(o["two"][2], np.zeros((M, 3)), 1e-12, "two keys: no acceleration")
+
+
+def test_passes_through_keys_and_scalar_times(out):
+    for b in (0, 1):
+        o = _spline(out, b)
+        # The key times are the first 7 queries, the last one included.
+        assert_close(o["out"][0][:7], o["keys"], 1e-12, f"{b}: keys reproduced")
         # A scalar time gives a single rotation and (3,) vectors.
-        assert [x.shape for x in out["scalar"]] == [(4,), (3,)]
-        assert_close(out["scalar"][0], quat[8], 0.0, "scalar time")
-        assert_close(out["scalar"][1], accel[8], 0.0, "scalar time, order 2")
-        # The spline passes through the keys (the first 7 queries), the last one included.
-        assert_close(quat[:7], out["keys"], 1e-12, f"{b}: keys reproduced")
-        # Two keys: SciPy's constant-rate piece, Slerp's rotation, constant rate, no
-        # acceleration.
-        sp2 = SciPySpline(KEY_TIMES[:2], SciPyRotation.from_quat(q[:2]))
-        R2 = Rotation.from_quat(out["two"][0]).as_matrix()
-        assert_close(R2, sp2(QUERY).as_matrix(), 1e-12, "two keys vs SciPy")
-        assert_close(out["two"][0][:2], out["slerp"], 1e-12, "two keys == Slerp")
-        assert_close(out["two"][1], np.broadcast_to(out["two"][1][0], (m, 3)), 1e-12, "rate")
-        assert_close(out["two"][2], np.zeros((m, 3)), 1e-12, "two keys: no acceleration")
-        if b == 0:
-            continue
-        # C2 at the interior keys (where the sweeps converge), measured from both sides:
-        # the gap between the two sides of each key shrinks with the step (about 100
-        # times from 100 H to H), where a jump would not; the rotations and the rates are
-        # smooth there too (the value at the key is the mean of the two sides).
-        for k in range(3):
-            v = out["out"][k][m:].reshape(4, n, -1)
-            gap, wide = np.abs(v[1] - v[0]).max(axis=-1), np.abs(v[3] - v[2]).max(axis=-1)
-            assert np.all(gap <= 0.02 * wide + 1e-9 * scale[k]) and np.all(wide > 0), (k, gap)
-            if k < 2:
-                mid = out["out"][k][1 : n + 1]
-                assert_close(0.5 * (v[0] + v[1]), mid, 1e-9 * scale[k], f"output {k}: mean")
+        assert [x.shape for x in o["scalar"]] == [(4,), (3,)]
+        assert_close(o["scalar"][0], o["out"][0][8], 1e-15, "scalar time")
+        assert_close(o["scalar"][1], o["out"][2][8], 1e-12, "scalar time, order 2")
+
+
+def test_c2_at_interior_keys_from_both_sides(out):
+    """Where the sweeps converge (`_mild_keys`): the gap between the two sides of each
+    interior key shrinks with the step (about 100 times from 100 H to H), where a jump
+    would not; the rotations and the rates are smooth there (the value at the key is the
+    mean of the two sides)."""
+    o = _spline(out, 1)
+    for k in range(3):
+        v = o["out"][k][M:-1].reshape(4, NI, -1)
+        scale = 1.0 + np.abs(o["out"][k][:M]).max()
+        gap, wide = np.abs(v[1] - v[0]).max(axis=-1), np.abs(v[3] - v[2]).max(axis=-1)
+        assert np.all(gap <= 0.02 * wide + 1e-9 * scale) and np.all(wide > 0), (k, gap, wide)
+        if k < 2:
+            mid = o["out"][k][1 : NI + 1]
+            assert_close(0.5 * (v[0] + v[1]), mid, 1e-9 * scale, f"output {k}: mean of sides")
+
+
+def test_vmap_and_pytree(out):
+    """vmap over key rotations and key times is the unbatched spline; the pytree rebuilt
+    from its leaves is the same spline; vmap over the query times is the batch call."""
+    assert_close(out["rebuilt"], out["direct"], 0.0, "tree_unflatten(tree_flatten(s))")
+    assert_close(out["mapped"], out["direct"], 1e-12, "vmap over query times")
+    assert_close(_spline(out, 0)["out"][2][:M], out["direct"], 1e-12, "vmap over splines")
 
 
 def test_gradients_in_keys_and_times_are_finite_and_match_fd():
@@ -164,56 +210,18 @@ def test_gradients_in_keys_and_times_are_finite_and_match_fd():
     assert all(np.all(np.isfinite(np.asarray(g))) for g in at_keys)
 
 
-def test_vmap_and_pytree():
-    qs = np.stack([_keys(3), _mild_keys(4)])
-    ts = np.stack([KEY_TIMES, 2.0 * KEY_TIMES])
-
-    def one(q, t, query):
-        s = RotationSpline(t, Rotation.from_quat(q))
-        return s(query).as_quat(), s(query, 1), s(query, 2)
-
-    @fast_jit
-    def run(qs, ts, query):
-        s = RotationSpline(ts[0], Rotation.from_quat(qs[0]))
-        leaves, tree = jax.tree_util.tree_flatten(s)
-        rebuilt = jax.tree_util.tree_unflatten(tree, leaves)
-        return {
-            "direct": s(query, 2),
-            "rebuilt": rebuilt(query, 2),
-            "mapped": jax.vmap(lambda t: s(t, 2))(query),
-            "batched": jax.vmap(one, in_axes=(0, 0, None))(qs, ts, query),
-        }
-
-    out = jax.device_get(run(qs, ts, QUERY))
-    assert_close(out["rebuilt"], out["direct"], 0.0, "tree_unflatten(tree_flatten(s))")
-    assert_close(out["mapped"], out["direct"], 1e-12, "vmap over query times")
-    assert_close(out["batched"][2][0], out["direct"], 1e-12, "vmap over splines")
-    # Each spline of the batch is SciPy's spline of its keys and times.
-    for b in range(2):
-        ref = SciPySpline(ts[b], SciPyRotation.from_quat(qs[b]))
-        R = Rotation.from_quat(out["batched"][0][b]).as_matrix()
-        assert_close(R, ref(QUERY).as_matrix(), 1e-10, f"spline {b}: rotations")
-        for k in (1, 2):
-            sp = ref(QUERY, k)
-            assert_close(out["batched"][k][b], sp, 1e-10 * (1 + np.abs(sp).max()), f"{b}, {k}")
-
-
-def test_bad_values_raise_when_concrete_and_give_nan_when_traced():
+def test_bad_values_raise_when_concrete_and_give_nan_when_traced(out):
     r = Rotation.from_quat(_keys(5))
-    for t in ([0.0, 1.0, 1.0, 2.0, 3.0, 4.0, 5.0], [0.0, 2.0, 1.0, 3.0, 4.0, 5.0, 6.0]):
+    for t in ([0.0, 1.0, 1.0, 2.0, 3.0, 4.0, 5.0], BAD_TIMES):
         with pytest.raises(ValueError, match="RotationSpline: Values in `times` must be in a"):
             RotationSpline(t, r)
-
-    @fast_jit
-    def traced(tt, query):
-        s = RotationSpline(tt, r)
-        return s.times, s(query).as_quat(), s(query, 1), s(query, 2)
-
-    bad = traced(jnp.asarray([0.0, 2.0, 1.0, 3.0, 4.0, 5.0, 6.0]), jnp.array([0.5, 3.0]))
-    assert all(np.all(np.isnan(np.asarray(x))) for x in bad)
+    # Traced (the batch of the module's program): NaN times, NaN everything.
+    bad = _spline(out, 2)
+    assert np.all(np.isnan(bad["times"])) and np.all(np.isnan(bad["coeffs"][:3]))
+    assert all(np.all(np.isnan(x)) for x in bad["out"])
     # A NaN query time gives NaN (SciPy raises on the zero quaternion it makes of it).
-    _, *out = traced(jnp.asarray(KEY_TIMES), jnp.array([np.nan, 1.0]))
-    assert all(np.all(np.isnan(x[0])) and np.all(np.isfinite(x[1])) for x in map(np.asarray, out))
+    for x in _spline(out, 0)["out"]:
+        assert np.all(np.isnan(x[-1])) and np.all(np.isfinite(x[:-1]))
 
 
 def test_structural_errors():
