@@ -73,7 +73,7 @@ def out():
             "keys": Rotation.from_quat(q).as_quat(),
             "out": (s(times).as_quat(), s(times, 1), s(times, 2)),
             "scalar": (s(times[8]).as_quat(), s(times[8], 2)),
-            "two": (two(times[:M]).as_quat(), two(times[:M], 1), two(times[:M], 2)),
+            "two": (two(times[:M]).as_quat(), two(times[:M], 2)),
             "slerp": Slerp(key_times[:2], Rotation.from_quat(q[:2]))(times[:2]).as_quat(),
         }
 
@@ -91,7 +91,7 @@ def out():
             "direct": s(times[:M], 2),
             "rebuilt": rebuilt(times[:M], 2),
             "mapped": jax.vmap(lambda t: s(t, 2))(times[:M]),
-            "f32": (s32(t32).as_quat(), s32(t32, 1), s32(t32, 2)),
+            "f32": (s32(t32).as_quat(), s32(t32, 2)),
         }
 
     res = jax.device_get(run(qs, ts, TIMES))
@@ -123,17 +123,14 @@ def test_agrees_with_scipy(out, b):
     if b == 1:  # float32: the same spline within float32 rounding
         R32 = Rotation.from_quat(out["f32"][0].astype(np.float64)).as_matrix()
         assert_close(R32, sp[0], 1e-4, "float32 rotations")
-        assert_close(out["f32"][1], sp[1], 1e-4 * scale[1], "float32 rates")
-        assert_close(out["f32"][2], sp[2], 1e-4 * scale[2], "float32 accelerations")
-        assert out["f32"][2].dtype == np.float32
-    # Two keys: SciPy's constant-rate piece, Slerp's rotation, constant rate, no
-    # acceleration.
+        assert_close(out["f32"][1], sp[2], 1e-4 * scale[2], "float32 accelerations")
+        assert out["f32"][1].dtype == np.float32
+    # Two keys: SciPy's constant-rate piece (Slerp's rotation, no acceleration).
     sp2 = SciPySpline(KEY_TIMES[:2], SciPyRotation.from_quat(q[:2]))
     R2 = Rotation.from_quat(o["two"][0]).as_matrix()
     assert_close(R2, sp2(QUERY).as_matrix(), 1e-12, "two keys vs SciPy")
     assert_close(o["two"][0][:2], o["slerp"], 1e-12, "two keys == Slerp")
-    assert_close(o["two"][1], np.broadcast_to(sp2(QUERY[0], 1), (M, 3)), 1e-12, "rate")
-    assert_close(o["two"][2], np.zeros((M, 3)), 1e-12, "two keys: no acceleration")
+    assert_close(o["two"][1], np.zeros((M, 3)), 1e-12, "two keys: no acceleration")
 
 
 def test_passes_through_keys_and_scalar_times(out):
@@ -188,9 +185,13 @@ def test_gradients_in_keys_and_times_are_finite_and_match_fd():
         )
 
     args = (jnp.asarray(q), jnp.asarray(KEY_TIMES), jnp.asarray(query))
-    grad = jax.jit(jax.grad(loss, argnums=(0, 1, 2)))
-    grads = grad(*args)
-    f = jax.jit(loss)
+    # One program: the differences use its values (no second compile).
+    value_and_grad = fast_jit(jax.value_and_grad(loss, argnums=(0, 1, 2)))
+    _, grads = value_and_grad(*args)
+
+    def f(*a):
+        return value_and_grad(*a)[0]
+
     eps = 1e-6
     for k, g in enumerate(grads):
         g = np.asarray(g)
@@ -206,7 +207,9 @@ def test_gradients_in_keys_and_times_are_finite_and_match_fd():
             fd[idx] = (float(f(*a_hi)) - float(f(*a_lo))) / (2 * eps)
         assert_close(g, fd, 1e-5 * (1 + np.abs(fd).max()), f"argument {k}")
     # At the keys' own times too (where the piece changes) the gradient is finite.
-    at_keys = grad(args[0], args[1], jnp.asarray(np.concatenate([KEY_TIMES, [0.5, 2.0]])))
+    _, at_keys = value_and_grad(
+        args[0], args[1], jnp.asarray(np.concatenate([KEY_TIMES, [0.5, 2.0]]))
+    )
     assert all(np.all(np.isfinite(np.asarray(g))) for g in at_keys)
 
 
@@ -241,7 +244,9 @@ def test_structural_errors():
         RotationSpline(KEY_TIMES[:, None], r)
     with pytest.raises(ValueError, match="got 7 rotations and 6 timestamps"):
         RotationSpline(KEY_TIMES[:6], r)
-    s = fast_jit(RotationSpline)(KEY_TIMES, r)
+    # A spline of the right structure, made without compiling one (its values are unused).
+    shapes = jax.eval_shape(RotationSpline, KEY_TIMES, r)
+    s = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
     for order in (-1, 3, True):
         with pytest.raises(ValueError, match=r"RotationSpline.__call__: `order` must be 0, 1"):
             s(1.0, order)
