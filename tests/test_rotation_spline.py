@@ -145,10 +145,15 @@ def test_passes_through_keys_and_scalar_times(out):
 
 
 def test_c2_at_interior_keys_from_both_sides(out):
-    """Where the sweeps converge (`_mild_keys`): the gap between the two sides of each
+    """Where SciPy's 10 sweeps converge (`_mild_keys`): the gap between the two sides of each
     interior key shrinks with the step (about 100 times from 100 H to H), where a jump
     would not; the rotations and the rates are smooth there (the value at the key is the
     mean of the two sides)."""
+    far = _spline(out, 0)["out"][2][M:-1].reshape(4, NI, 3)
+    # Where they do not (`_keys`, pieces up to 2.9 rad), SciPy's acceleration (so
+    # jaxrot's) jumps at a key: the gap does not shrink with the step.
+    gap, wide = np.abs(far[1] - far[0]).max(axis=-1), np.abs(far[3] - far[2]).max(axis=-1)
+    assert np.any(gap > 0.1 * wide), (gap, wide)
     o = _spline(out, 1)
     for k in range(3):
         v = o["out"][k][M:-1].reshape(4, NI, -1)
@@ -207,10 +212,16 @@ def test_gradients_in_keys_and_times_are_finite_and_match_fd():
             fd[idx] = (float(f(*a_hi)) - float(f(*a_lo))) / (2 * eps)
         assert_close(g, fd, 1e-5 * (1 + np.abs(fd).max()), f"argument {k}")
     # At the keys' own times too (where the piece changes) the gradient is finite.
-    _, at_keys = value_and_grad(
-        args[0], args[1], jnp.asarray(np.concatenate([KEY_TIMES, [0.5, 2.0]]))
-    )
-    assert all(np.all(np.isfinite(np.asarray(g))) for g in at_keys)
+    at_keys = jnp.asarray(np.concatenate([KEY_TIMES, [0.5, 2.0]]))
+    _, g = value_and_grad(args[0], args[1], at_keys)
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in g), "at the key times"
+    # Special keys (the same program): all keys the identity (every piece of rotation
+    # vector 0), and a piece of exactly half a turn.
+    half = q.copy()
+    half[5] = (SciPyRotation.from_quat(q[4]) * SciPyRotation.from_rotvec([0, 0, np.pi])).as_quat()
+    for keys in (np.tile([0.0, 0.0, 0.0, 1.0], (len(KEY_TIMES), 1)), half):
+        _, g = value_and_grad(jnp.asarray(keys), args[1], at_keys)
+        assert all(np.all(np.isfinite(np.asarray(x))) for x in g), keys
 
 
 def test_bad_values_raise_when_concrete_and_give_nan_when_traced(out):

@@ -48,9 +48,10 @@ class RotationSpline(eqx.Module):
     last cubic, as SciPy does; a NaN query time gives NaN (SciPy raises there, on the zero
     quaternion it makes of it). Wrong types and shapes raise at trace time.
 
-    **Convergence:** SciPy's 10 sweeps converge when consecutive keys are not too far
-    apart; where they do not (pieces of nearly half a turn), SciPy's acceleration, and so
-    this one, has small jumps at the keys next to those pieces.
+    **Convergence:** SciPy's 10 sweeps converge for keys well under half a turn apart
+    (the tests: pieces below 0.8 rad); with pieces near half a turn (the tests: up to
+    2.9 rad) they may not, and then SciPy's acceleration, and so this one, jumps a little
+    (about 1e-5 relative in the tests) at the keys next to those pieces.
 
     **Arguments:**
 
