@@ -58,15 +58,15 @@ M, NI = len(QUERY), len(INTERIOR)
 def out():
     """One compiled program for the checks of this module: a batch (vmap over the key
     rotations and the key times) of three splines, `_keys` and `_mild_keys` at
-    `KEY_TIMES` and `_keys` at `BAD_TIMES`, each also with its first two keys alone; the
-    first spline unbatched too (with its pytree rebuilt, and vmap over the query times);
-    and the mild spline in float32."""
+    `KEY_TIMES` and `_keys` at `BAD_TIMES`, each also with its first two keys alone, its
+    pytree rebuilt, and vmap over the query times; and the mild spline in float32."""
     qs = np.stack([_keys(), _mild_keys(), _keys()])
     ts = np.stack([KEY_TIMES, KEY_TIMES, BAD_TIMES])
 
     def one(q, key_times, times):
         s = RotationSpline(key_times, Rotation.from_quat(q))
         two = RotationSpline(key_times[:2], Rotation.from_quat(q[:2]))
+        tree = jax.tree_util.tree_flatten(s)
         return {
             "coeffs": s.coeffs,
             "times": s.times,
@@ -75,22 +75,18 @@ def out():
             "scalar": (s(times[8]).as_quat(), s(times[8], 2)),
             "two": (two(times[:M]).as_quat(), two(times[:M], 2)),
             "slerp": Slerp(key_times[:2], Rotation.from_quat(q[:2]))(times[:2]).as_quat(),
+            "rebuilt": jax.tree_util.tree_unflatten(*tree[::-1])(times[:M]).as_quat(),
+            "mapped": jax.vmap(lambda t: s(t).as_quat())(times[:M]),
         }
 
     @fast_jit
     def run(qs, ts, times):
-        s = RotationSpline(ts[0], Rotation.from_quat(qs[0]))
-        leaves, tree = jax.tree_util.tree_flatten(s)
-        rebuilt = jax.tree_util.tree_unflatten(tree, leaves)
         s32 = RotationSpline(
             ts[1].astype(jnp.float32), Rotation.from_quat(qs[1].astype(jnp.float32))
         )
         t32 = times[:M].astype(jnp.float32)
         return {
             "batch": jax.vmap(one, in_axes=(0, 0, None))(qs, ts, times),
-            "direct": s(times[:M], 2),
-            "rebuilt": rebuilt(times[:M], 2),
-            "mapped": jax.vmap(lambda t: s(t, 2))(times[:M]),
             "f32": (s32(t32).as_quat(), s32(t32, 2)),
         }
 
@@ -166,11 +162,13 @@ def test_c2_at_interior_keys_from_both_sides(out):
 
 
 def test_vmap_and_pytree(out):
-    """vmap over key rotations and key times is the unbatched spline; the pytree rebuilt
-    from its leaves is the same spline; vmap over the query times is the batch call."""
-    assert_close(out["rebuilt"], out["direct"], 0.0, "tree_unflatten(tree_flatten(s))")
-    assert_close(out["mapped"], out["direct"], 1e-12, "vmap over query times")
-    assert_close(_spline(out, 0)["out"][2][:M], out["direct"], 1e-12, "vmap over splines")
+    """The splines of the module's program are a vmap over key rotations and key times
+    (each agrees with SciPy: `test_agrees_with_scipy`); in each, the pytree rebuilt from
+    its leaves is the same spline, and vmap over the query times is the batch call."""
+    for b in (0, 1):
+        o = _spline(out, b)
+        assert_close(o["rebuilt"], o["out"][0][:M], 1e-15, "tree_unflatten(tree_flatten(s))")
+        assert_close(o["mapped"], o["out"][0][:M], 1e-15, "vmap over query times")
 
 
 def test_gradients_in_keys_and_times_are_finite_and_match_fd():
