@@ -222,6 +222,23 @@ def test_gradients_in_keys_and_times_are_finite_and_match_fd():
         assert all(np.all(np.isfinite(np.asarray(x))) for x in g), keys
 
 
+def test_jacfwd_finite_at_identity_and_half_turn_keys():
+    """Forward mode too (jacfwd of the acceleration in the keys and all times) is finite
+    where every piece is the identity and where one is exactly half a turn."""
+    t = jnp.array([0.0, 1.0, 2.5])
+    query = jnp.array([0.0, 0.4, 1.0, 2.0])
+    ident = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    half = ident.copy()
+    half[2] = [0.0, 0.0, 1.0, 0.0]  # half a turn about z after the identity
+
+    def accel(q, t, query):
+        return RotationSpline(t, Rotation.from_quat(q))(query, 2)
+
+    jac = fast_jit(jax.vmap(jax.jacfwd(accel, argnums=(0, 1, 2)), in_axes=(0, None, None)))
+    for g in jac(jnp.asarray(np.stack([ident, half])), t, query):
+        assert np.all(np.isfinite(np.asarray(g)))
+
+
 def test_bad_values_raise_when_concrete_and_give_nan_when_traced(out):
     r = Rotation.from_quat(_keys(5))
     for t in ([0.0, 1.0, 1.0, 2.0, 3.0, 4.0, 5.0], BAD_TIMES):
