@@ -380,6 +380,7 @@ CLASSES = (
     "FitStatus",
     "RigidTransform",
     "Rotation",
+    "RotationSpline",
     "Slerp",
 )
 

@@ -26,6 +26,7 @@ from ._lie._so3 import (
 from ._objects._rigid_transform import RigidTransform
 from ._objects._rotation import Rotation
 from ._objects._slerp import Slerp
+from ._objects._spline import RotationSpline
 from ._representations._axis_angle import (
     axis_angle_to_matrix,
     axis_angle_to_quat,
@@ -99,6 +100,7 @@ __all__ = [
     "align_vectors",
     "RigidTransform",
     "Rotation",
+    "RotationSpline",
     "Slerp",
     "axis_angle_to_matrix",
     "axis_angle_to_quat",
