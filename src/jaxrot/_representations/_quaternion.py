@@ -609,16 +609,17 @@ def quat_slerp(
     t = float_input("quat_slerp", "t", t)
     q0, q1, t = broadcast_batch("quat_slerp", ("q0", "q1", "t"), (q0, q1, t), (1, 1, 0))
     q0, q1, t = common_float(q0, q1, t)
-    dtype = q0.dtype
-    t = t.astype(compute_dtype(dtype))
+    return _slerp(q0, q1, t.astype(compute_dtype(q0.dtype)))
+
+
+def _slerp_setup(q0, q1):
+    """The scaled components of q0 and q1 (qa, qb), their powers of two (pa, pb), the
+    reciprocal norms (na, nb), the short-way sign and d = a* b of the unit quaternions
+    a = qa na, b = sign qb nb, as (d0 >= 0, |dv|^2)."""
     # Scaled by powers of two (the result is normalised), so that no |q|^2 over- or
     # underflows.
-    (a0, a1, a2, a3), n2a, _, _ = scale_for_squares(q0)
-    (b0, b1, b2, b3), n2b, _, _ = scale_for_squares(q1)
-    # With unit a = q0/|q0|, b = ±q1/|q1| and d = a* b = (d0, dv): a exp(t log d) = a (c, m dv)
-    # = c a + m (b - d0 a), since a (0, dv) = a (a* b - d0) = b - d0 a. So the result is
-    # alpha q0 + beta q1 (here the scaled a, b) with two scalars per rotation: one pass over
-    # q0 and q1, no quaternion products or intermediate arrays of quaternions.
+    (a0, a1, a2, a3), n2a, pa, _ = scale_for_squares(q0)
+    (b0, b1, b2, b3), n2b, pb, _ = scale_for_squares(q1)
     na = nan_without_direction(n2a, 1.0 / jnp.sqrt(n2a))
     nb = nan_without_direction(n2b, 1.0 / jnp.sqrt(n2b))
     nab = na * nb
@@ -627,16 +628,80 @@ def quat_slerp(
     d2 = (a0 * b2 - b0 * a2 - (a3 * b1 - a1 * b3)) * nab
     d3 = (a0 * b3 - b0 * a3 - (a1 * b2 - a2 * b1)) * nab
     sign = jnp.where(d0 < 0, -1.0, 1.0)  # the short way round
-    d0 = d0 * sign
     s2 = d1 * d1 + d2 * d2 + d3 * d3
+    qa, qb = (a0, a1, a2, a3), (b0, b1, b2, b3)
+    return qa, qb, pa, pb, na, nb, sign, d0 * sign, s2
+
+
+def _slerp_weights(s2, d0, t):
+    """(alpha, beta) with slerp(a, b, t) = alpha a + beta b for unit a, b with a.b = d0 >= 0
+    and |a* b - d0|^2 = s2 = 1 - d0^2: sin((1 - t) phi)/sin(phi), sin(t phi)/sin(phi)."""
     k = t * atan_ratio(s2, d0)  # t log d = k dv
-    theta2 = k * k * s2
-    cos_h, sinc_h = half_angle_terms(theta2)
+    cos_h, sinc_h = half_angle_terms(k * k * s2)
     m = k * sinc_h
-    alpha = (cos_h - m * d0) * na
-    beta = m * sign * nb
-    qa, qb = stack([a0, a1, a2, a3], -1), stack([b0, b1, b2, b3], -1)
-    return (alpha[..., None] * qa + beta[..., None] * qb).astype(dtype)
+    return cos_h - m * d0, m
+
+
+@jax.custom_jvp
+def _slerp(q0, q1, t):
+    # With unit a = q0/|q0|, b = ±q1/|q1| and d = a* b = (d0, dv): a exp(t log d) = a (c, m dv)
+    # = c a + m (b - d0 a), since a (0, dv) = a (a* b - d0) = b - d0 a. So the result is
+    # alpha q0 + beta q1 (here the scaled a, b) with two scalars per rotation: one pass over
+    # q0 and q1, no quaternion products or intermediate arrays of quaternions.
+    qa, qb, _, _, na, nb, sign, d0, s2 = _slerp_setup(q0, q1)
+    alpha, beta = _slerp_weights(s2, d0, t)
+    return _slerp_combine(qa, qb, alpha * na, beta * (sign * nb)).astype(q0.dtype)
+
+
+def _slerp_combine(qa, qb, alpha, beta):
+    return alpha[..., None] * stack(qa, -1) + beta[..., None] * stack(qb, -1)
+
+
+@_slerp.defjvp
+def _slerp_jvp(primals, tangents):
+    # A closed form in the primal values, linear in the tangents, so that JAX transposes it
+    # for reverse mode (a few stored scalars per rotation instead of every intermediate of
+    # the differentiated forward), and differentiable again. On the unit sphere
+    # r = alpha(c, t) a + beta(c, t) b with c = a.b, so dr = alpha da + beta db
+    # + (alpha_c a + beta_c b) dc + (alpha_t a + beta_t b) dt, where da = (I - a a^T) dq0/|q0|,
+    # db = ±(I - b b^T) dq1/|q1| and dc = b.da + a.db. The partial derivatives of the weights
+    # are those of the same smooth helpers (jvp of `_slerp_weights`, along s2 = 1 - c^2),
+    # which are safe at c = 1 (q0 = ±q1) and at c = 0 (half a turn apart).
+    (q0, q1, t), (dq0, dq1, dt) = primals, tangents
+    dtype = q0.dtype
+    qa, qb, pa, pb, na, nb, sign, d0, s2 = _slerp_setup(q0, q1)
+
+    # The derivative in c of beta = sin(t phi)/sin(phi) (c = cos(phi)) by jvp of the same
+    # smooth helpers, along s2 = 1 - c^2; that of alpha = cos(t phi) - c beta follows
+    # from it, and those in t are closed forms (phi/sin(phi) = lam, cos(t phi) = cos_t).
+    def weights(s2, d0):
+        return _slerp_weights(s2, d0, t)
+
+    (alpha, beta), (_, beta_c) = jax.jvp(weights, (s2, d0), (-2.0 * d0, jnp.ones_like(d0)))
+    lam = 0.5 * atan_ratio(s2, d0)
+    cos_t = alpha + beta * d0
+    alpha_c = (t - 1.0) * beta - d0 * beta_c
+    beta_t = lam * cos_t
+    alpha_t = -lam * (d0 * cos_t + s2 * beta)
+    nb = sign * nb
+    ra, rb = na * pa, nb * pb  # 1/|q0|, ±1/|q1| (pa, pb: the powers of two of the scaling)
+    a, b = tuple(x * na for x in qa), tuple(x * nb for x in qb)  # the unit quaternions
+    ct = compute_dtype(dtype)
+    dq0, dq1 = (tuple(x[..., i].astype(ct) for i in range(4)) for x in (dq0, dq1))
+
+    def dot(u, v):  # written out: XLA:CPU runs a sum over a length-4 axis as its own kernel
+        return (u[0] * v[0] + u[1] * v[1]) + (u[2] * v[2] + u[3] * v[3])
+
+    a_dq0, b_dq0, a_dq1, b_dq1 = dot(a, dq0), dot(b, dq0), dot(a, dq1), dot(b, dq1)
+    dc = ra * (b_dq0 - d0 * a_dq0) + rb * (a_dq1 - d0 * b_dq1)
+    # dr = (alpha ra) dq0 + (beta rb) dq1 + ca a + cb b.
+    ca = alpha_c * dc + alpha_t * dt.astype(ct) - (alpha * ra) * a_dq0
+    cb = beta_c * dc + beta_t * dt.astype(ct) - (beta * rb) * b_dq1
+    u, v = alpha * ra, beta * rb
+    terms = zip(dq0, dq1, a, b, strict=True)
+    tangent = stack([u * x + v * y + ca * e + cb * f for x, y, e, f in terms], -1)
+    out = _slerp_combine(qa, qb, alpha * na, beta * nb)
+    return out.astype(dtype), tangent.astype(dtype)
 
 
 def quat_random(
