@@ -1,1 +1,2 @@
-"""Lie groups: SO(3) tangent Jacobians (more groups and the manifold layer follow)."""
+"""Lie groups: SO(3) tangent Jacobians, SE(3) exp and log, and the cubic rotation spline
+(the manifold layer follows)."""

@@ -37,7 +37,7 @@ from .._representations._quaternion import (
     quat_to_matrix,
     quat_to_xyzw,
 )
-from ._rotation import Rotation, _concrete, _index
+from ._rotation import Rotation, _check_index_bounds, _concrete, _index
 
 
 def _input(fn: str, name: str, x, trailing: tuple[int, ...], what: str | None = None):
@@ -595,24 +595,10 @@ class RigidTransform(eqx.Module):
         if self.single:
             raise TypeError("Single transform is not subscriptable.")
 
-    def _check_bounds(self, indexer):
-        n = self.wxyz.shape[0]
-        if isinstance(indexer, numbers.Integral) and not -n <= indexer < n:
-            raise IndexError(f"index {indexer} is out of bounds for axis 0 with size {n}")
-        if isinstance(indexer, (np.ndarray, jnp.ndarray)) and not _concrete(indexer):
-            return
-        if isinstance(indexer, (np.ndarray, jnp.ndarray)):
-            ind = np.asarray(indexer)
-            if np.issubdtype(ind.dtype, np.integer) and ind.size:
-                if ind.min() < -n or ind.max() >= n:
-                    raise IndexError(f"index out of bounds for axis 0 with size {n}")
-            if ind.dtype == bool and ind.ndim >= 1 and ind.shape[0] != n:
-                raise IndexError(f"boolean index of length {ind.shape[0]} for axis 0 with size {n}")
-
     def __getitem__(self, indexer) -> RigidTransform:
         self._check_subscriptable()
         indexer = _index(indexer)
-        self._check_bounds(indexer)
+        _check_index_bounds(indexer, self.wxyz.shape[0])
         if indexer is Ellipsis:
             return RigidTransform._new(self.wxyz, self.translation)
         return RigidTransform._new(self.wxyz[indexer, ...], self.translation[indexer, ...])
@@ -622,7 +608,7 @@ class RigidTransform(eqx.Module):
         if not isinstance(value, RigidTransform):
             raise TypeError("value must be a RigidTransform object")
         indexer = _index(indexer)
-        self._check_bounds(indexer)
+        _check_index_bounds(indexer, self.wxyz.shape[0])
         q = self.wxyz.at[indexer].set(value.wxyz.astype(self.wxyz.dtype))
         t = self.translation.at[indexer].set(value.translation.astype(self.translation.dtype))
         # Rebinds the fields; the old arrays are not mutated.

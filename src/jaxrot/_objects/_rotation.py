@@ -228,6 +228,22 @@ def _index(indexer):
     return indexer
 
 
+def _check_index_bounds(indexer, n: int):
+    """SciPy's `IndexError` for concrete indices out of range of an axis of size `n` (an
+    integer, an integer array, a boolean mask of another length); traced indices are not
+    checked (JAX clamps them)."""
+    if isinstance(indexer, numbers.Integral) and not -n <= indexer < n:
+        raise IndexError(f"index {indexer} is out of bounds for axis 0 with size {n}")
+    if not isinstance(indexer, (np.ndarray, jnp.ndarray)) or not _concrete(indexer):
+        return
+    ind = np.asarray(indexer)
+    if np.issubdtype(ind.dtype, np.integer) and ind.size:
+        if ind.min() < -n or ind.max() >= n:
+            raise IndexError(f"index out of bounds for axis 0 with size {n}")
+    if ind.dtype == bool and ind.ndim >= 1 and ind.shape[0] != n:
+        raise IndexError(f"boolean index of length {ind.shape[0]} for axis 0 with size {n}")
+
+
 class Rotation(eqx.Module):
     r"""Rotations in 3 dimensions: SciPy's `scipy.spatial.transform.Rotation` (1.17) on
     jaxrot, as an immutable pytree that works under `jit`, `vmap` and `grad`.
@@ -1059,18 +1075,10 @@ class Rotation(eqx.Module):
         if self.single:
             raise TypeError("Single rotation is not subscriptable.")
 
-    def _check_bounds(self, indexer):
-        n = self.wxyz.shape[0]
-        if isinstance(indexer, numbers.Integral) and not -n <= indexer < n:
-            raise IndexError(f"index {indexer} is out of bounds for axis 0 with size {n}")
-        if isinstance(indexer, np.ndarray) and np.issubdtype(indexer.dtype, np.integer):
-            if indexer.size and (indexer.min() < -n or indexer.max() >= n):
-                raise IndexError(f"index out of bounds for axis 0 with size {n}")
-
     def __getitem__(self, indexer) -> Rotation:
         self._check_subscriptable()
         indexer = _index(indexer)
-        self._check_bounds(indexer)
+        _check_index_bounds(indexer, self.wxyz.shape[0])
         if indexer is Ellipsis:
             return type(self)._new(self.wxyz)
         return type(self)._new(self.wxyz[indexer, ...])
@@ -1080,7 +1088,7 @@ class Rotation(eqx.Module):
         if not isinstance(value, Rotation):
             raise TypeError("value must be a Rotation object")
         indexer = _index(indexer)
-        self._check_bounds(indexer)
+        _check_index_bounds(indexer, self.wxyz.shape[0])
         q = self.wxyz.at[indexer].set(value.wxyz.astype(self.wxyz.dtype))
         # Rebinds the field; the old array is not mutated.
         object.__setattr__(self, "wxyz", q)
