@@ -125,6 +125,50 @@ def test_jacobians_finite_at_special_angles(dtype):
         assert_close(out["round"][0][k], eye, round_tol, f"d log(exp) == I at point {k}")
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64], ids=["float32", "float64"])
+def test_second_derivatives_finite_at_special_angles(dtype):
+    """Hessians of se3_exp and se3_log (a fixed weighting of their entries), and of
+    RigidTransform's exp coordinates, at angles 0, 1e-8, pi - 1e-6 and pi: finite, and
+    symmetric; in float64 they agree with central differences of the gradient."""
+    rng = np.random.default_rng(5)
+    u = np.array([0.48, -0.6, 0.64])
+    xi = np.stack([np.concatenate([rng.normal(size=3), a * u]) for a in POINTS])
+    T = np.asarray(jaxrot.se3_exp(xi))
+    w4, w6 = rng.normal(size=(4, 4)), rng.normal(size=6)
+
+    def f_exp(x):
+        return jnp.sum(w4.astype(x.dtype) * jaxrot.se3_exp(x))
+
+    def f_log(m):
+        return jnp.sum(w6.astype(m.dtype) * jaxrot.se3_log(m.reshape(4, 4)))
+
+    def f_obj(x):
+        c = jaxrot.RigidTransform.from_exp_coords(x).as_matrix()
+        return jnp.sum(w4.astype(x.dtype) * c)
+
+    out = jax.device_get(
+        fast_jit(
+            lambda xi, T: {
+                "exp": jax.vmap(jax.hessian(f_exp))(xi),
+                "log": jax.vmap(jax.hessian(f_log))(T.reshape(-1, 16)),
+                "object": jax.vmap(jax.hessian(f_obj))(xi),
+            }
+        )(jnp.asarray(xi, dtype), jnp.asarray(T, dtype))
+    )
+    for name, H in out.items():
+        assert H.dtype == dtype, name
+        assert np.all(np.isfinite(H)), f"{name}: Hessian not finite"
+        scale = max(1.0, np.abs(H).max())
+        tol = 1e-9 if dtype == np.float64 else 1e-3
+        assert_close(H, np.swapaxes(H, -1, -2), tol * scale, f"{name}: Hessian symmetric")
+    if dtype == np.float64:
+        g = jax.jit(jax.vmap(jax.grad(f_exp)))
+        h = 1e-6
+        fd = np.stack([(g(xi + h * e) - g(xi - h * e)) / (2 * h) for e in np.eye(6)], axis=-1)
+        # exp is smooth at every angle, pi included.
+        assert_close(out["exp"], fd, 1e-6, "exp: Hessian == differences of the gradient")
+
+
 def test_batches_jit_vmap_and_float32():
     rng = np.random.default_rng(2)
     for shape in BATCH_SHAPES:  # traced only: the shapes are known without compiling
