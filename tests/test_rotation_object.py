@@ -293,6 +293,13 @@ def test_random():
     np.testing.assert_array_equal(batched.wxyz[1], Rotation.random(rng=keys[1]).wxyz)
     with pytest.raises(ValueError, match="Only one of `num` or `shape`"):
         Rotation.random(2, shape=(2,))
+    # SciPy's legacy keyword, with its legacy stream: a seed or a RandomState.
+    theirs = SciPyRotation.random(3, random_state=5).as_quat(canonical=True)
+    for state in (5, np.random.RandomState(5)):
+        ours = Rotation.random(3, random_state=state)
+        assert_close(ours.as_quat(), theirs, 1e-15, "random_state")
+    with pytest.raises(TypeError, match="not both"):
+        Rotation.random(3, rng=1, random_state=1)
 
 
 def test_jit_vmap_and_pytrees():

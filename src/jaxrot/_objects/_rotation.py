@@ -545,6 +545,7 @@ class Rotation(eqx.Module):
         rng=None,
         *,
         shape: int | tuple[int, ...] | None = None,
+        random_state=None,
     ) -> Rotation:
         r"""Random rotations, uniform on SO(3) (Haar measure).
 
@@ -560,13 +561,24 @@ class Rotation(eqx.Module):
         - `rng`: a `numpy.random.Generator`, a seed for `numpy.random.default_rng`, `None`,
           or a JAX PRNG key.
         - `shape`: the batch shape instead of `num` (not both).
+        - `random_state`: SciPy's legacy keyword (before `rng`), with its legacy meaning:
+          a `numpy.random.RandomState`, or a seed of one; the sample is then SciPy's
+          `Rotation.random(n, random_state=s)`. Not together with `rng`.
 
         **Returns:**
 
         A `Rotation` of shape `()` (single), `(num,)` or `shape`.
         """
         # A staticmethod, as SciPy's (see `identity`).
-        batch = _shape_arg("Rotation.random", num, shape)
+        fn = "Rotation.random"
+        batch = _shape_arg(fn, num, shape)
+        if random_state is not None:
+            if rng is not None:
+                raise TypeError(f"{fn}: pass `rng` or the legacy `random_state`, not both.")
+            # SciPy's `check_random_state`: a seed makes a legacy RandomState.
+            if not isinstance(random_state, np.random.RandomState):
+                random_state = np.random.RandomState(random_state)
+            return Rotation.from_quat(random_state.normal(size=batch + (4,)))
         if _is_jax_key(rng):
             return Rotation._new(quat_random(rng, batch))
         sample = np.random.default_rng(rng).normal(size=batch + (4,))
