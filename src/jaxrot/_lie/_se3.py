@@ -24,7 +24,7 @@ def _theta2(phi):
     return jnp.sum(phi * phi, axis=-1, keepdims=True)
 
 
-def se3_exp_translation(phi, rho):
+def _se3_exp_translation(phi, rho):
     """`J_l(phi) rho`, the translation of `exp(rho, phi)`, without forming `J_l`:
     `rho + a phi x rho + b phi x (phi x rho)` (a, b the series-safe coefficients of
     `so3_left_jacobian`). For the objects: arrays already checked, batches equal."""
@@ -33,7 +33,7 @@ def se3_exp_translation(phi, rho):
     return rho + one_minus_cos_over_sq(t2) * c + theta_minus_sin_over_cube(t2) * _cross(phi, c)
 
 
-def se3_log_translation(phi, t):
+def _se3_log_translation(phi, t):
     """`J_l(phi)^-1 t`, the `rho` of `log(R, t)` for `phi = log R`:
     `t - phi x t / 2 + c phi x (phi x t)` (c of `so3_left_jacobian_inv`, finite for
     |phi| < 2 pi). For the objects: arrays already checked, batches equal."""
@@ -75,7 +75,7 @@ def se3_exp(tangent: RealArrayLike) -> Float[Array, "*batch 4 4"]:
     dtype = xi.dtype
     xi = xi.astype(compute_dtype(dtype))
     rho, phi = xi[..., :3], xi[..., 3:]
-    T = _homogeneous(rotvec_to_matrix(phi), se3_exp_translation(phi, rho))
+    T = _homogeneous(rotvec_to_matrix(phi), _se3_exp_translation(phi, rho))
     return T.astype(dtype)
 
 
@@ -105,5 +105,5 @@ def se3_log(T: RealArrayLike) -> Float[Array, "*batch 6"]:
     dtype = T.dtype
     T = T.astype(compute_dtype(dtype))
     phi = matrix_to_rotvec(T[..., :3, :3])
-    rho = se3_log_translation(phi, T[..., :3, 3])
+    rho = _se3_log_translation(phi, T[..., :3, 3])
     return jnp.concatenate([rho, phi], axis=-1).astype(dtype)

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._lie._se3 import se3_exp_translation, se3_log_translation
+from .._lie._se3 import _se3_exp_translation, _se3_log_translation
 from .._numerics._checks import (
     Flag,
     RealArrayLike,
@@ -270,7 +270,7 @@ class RigidTransform(eqx.Module):
         """
         c = _input("RigidTransform.from_exp_coords", "exp_coords", exp_coords, (6,))
         phi, rho = c[..., :3], c[..., 3:]
-        return RigidTransform._new(rotvec_to_quat(phi), se3_exp_translation(phi, rho))
+        return RigidTransform._new(rotvec_to_quat(phi), _se3_exp_translation(phi, rho))
 
     @staticmethod
     def from_dual_quat(dual_quat: RealArrayLike, *, scalar_first: Flag = False) -> RigidTransform:
@@ -383,7 +383,7 @@ class RigidTransform(eqx.Module):
         Shape `(*tf.shape, 6)`.
         """
         phi = quat_to_rotvec(self.wxyz)
-        rho = se3_log_translation(phi, self.translation.astype(phi.dtype))
+        rho = _se3_log_translation(phi, self.translation.astype(phi.dtype))
         return jnp.concatenate([phi, rho], axis=-1)
 
     def as_dual_quat(self, *, scalar_first: Flag = False) -> Float[Array, "*batch 8"]:
