@@ -46,6 +46,16 @@ if not IN_PIPELINE_LANE and "JAXROT_TEST_USER_XLA_FLAGS" not in os.environ:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + FAST_XLA_FLAGS).strip()
 
 
+# Run first: the longest single test (one subprocess, about 90 s), so that it overlaps the
+# rest of the suite on the other worker instead of running alone at the end.
+FIRST_FILES = ("test_default_pipeline.py",)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Put the tests of `FIRST_FILES` first (pytest-xdist hands out files in this order)."""
+    items.sort(key=lambda item: item.path.name not in FIRST_FILES)
+
+
 def pytest_ignore_collect(collection_path, config):
     """The files of the default-pipeline lane are collected there only."""
     if not IN_PIPELINE_LANE and collection_path.name in PIPELINE_FILES:
