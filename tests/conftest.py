@@ -47,12 +47,15 @@ if not IN_PIPELINE_LANE and "JAXROT_TEST_USER_XLA_FLAGS" not in os.environ:
 
 
 # Run first: the longest single test (one subprocess, about 90 s), so that it overlaps the
-# rest of the suite on the other worker instead of running alone at the end.
+# rest of the suite on the other worker instead of running alone at the end. pytest-xdist
+# would sort the files by their number of tests (this one has one) unless addopts says
+# --no-loadscope-reorder.
 FIRST_FILES = ("test_default_pipeline.py",)
 
 
 def pytest_collection_modifyitems(session, config, items):
-    """Put the tests of `FIRST_FILES` first (pytest-xdist hands out files in this order)."""
+    """Put the tests of `FIRST_FILES` first (pytest-xdist then hands out files in the
+    order of the collection)."""
     items.sort(key=lambda item: item.path.name not in FIRST_FILES)
 
 
