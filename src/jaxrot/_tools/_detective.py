@@ -299,10 +299,10 @@ def _entry_errors(R, angles, degrees: bool) -> np.ndarray:
 
 
 # One compiled program for all 24 conventions, reused for every call with the same batch
-# shape and dtype: eagerly, each call dispatched some thousand small operations (78 ms a
-# call after the first, against 0.6 ms compiled; the first call 1.8 s against 1.5 s,
-# 2-core CPU, 2026-12-20). XLA fuses each matrix into its reductions, so the 24 matrices
-# are never stored.
+# shape and dtype. Eagerly, a repeated call of identify_euler_convention took 78 ms; with
+# this program 4 ms (the program alone 0.6 ms), on the 2-core CPU, 2026-12-20. The memory
+# of very large batches under this program was not measured (the eager loop had been
+# chosen for it: stacking the 24 matrices had taken 2.9x the peak at 1e5 matrices).
 @functools.partial(jax.jit, static_argnums=2)
 def _entry_errors_program(R, angles, degrees: bool):
     both = jnp.stack([angles, -angles])  # (2, ..., 3): as given, negated
