@@ -185,11 +185,19 @@ ORDERS = ("extrinsic", "intrinsic")
 
 
 # At gimbal lock, compiled with --xla_backend_optimization_level=0 (the suite's
-# conftest.FAST_XLA_FLAGS), a few middle angles came out pi/2 off (e.g. "xzy" at
-# special_quats()[17]), from the polynomial atan2 of `_numerics._trig` inside these
-# programs; eagerly, with jnp.arctan2, or compiled with XLA's default options, every angle
-# is right. Unexplained (XLA:CPU at opt level 0 is suspected), so this file runs in the
-# default-pipeline lane (conftest.PIPELINE_FILES), with the compiler as users get it.
+# conftest.FAST_XLA_FLAGS), a few results are wrong rotations, not rounding: in
+# test_davenport_matches_scipy's lock program one or two of the 96 extrinsic cases come
+# back as another rotation (in one, the proper-Euler middle angle 2*atan2(~1e-17, ~1)
+# came out as pi/2; the round trips miss the quaternions by 0.50-0.62). Measured
+# 2026-12-20 with tools/repro_opt0_lock.py: opt level 0 reproduces it, alone or with the
+# classic emitters; the classic emitters alone and XLA's default options give every
+# result right; with jnp.arctan2 in place of the polynomial atan2 of `_numerics._trig`
+# one case still fails with both options (none at opt level 0 alone). The same
+# functions on the same quaternions in a smaller program are right, and the polynomial
+# atan2 compiled at opt level 0 is within 4.4e-16 of NumPy's on 400k pairs. So it
+# depends on the surrounding program (an XLA:CPU problem at opt level 0 is suspected,
+# not proven), and this file runs in the default-pipeline lane
+# (conftest.PIPELINE_FILES), with the compiler as users get it.
 
 
 def _lock_checks(checks):
