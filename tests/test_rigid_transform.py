@@ -217,6 +217,8 @@ def test_bad_values():
     with pytest.raises(ValueError, match=r"RigidTransform: Non-positive determinant"):
         RigidTransform(reflection)
     tf = RigidTransform.identity(3)
+    with pytest.raises(ValueError, match=r"^RigidTransform.mean: Mean of an empty rotation set"):
+        RigidTransform.identity(3)[:0].mean()
     with pytest.raises(ValueError, match=r"RigidTransform.mean: .*non-negative"):
         tf.mean(weights=np.array([1.0, -1.0, 1.0]))
 

@@ -537,6 +537,8 @@ class RigidTransform(eqx.Module):
         """
         fn = "RigidTransform.mean"
         batch = self.shape if self.shape else (1,)
+        if batch[0] == 0:
+            raise ValueError(f"{fn}: Mean of an empty rotation set is undefined.")
         if weights is not None:
             w = as_float(weights, "weights", fn=fn)
             if tuple(w.shape) != tuple(self.shape):
