@@ -11,6 +11,13 @@ from ._analysis._jacobian import (
     rotvec_rate_matrix,
     singular_values,
 )
+from ._analysis._kinematics import (
+    euler_near_gimbal_lock,
+    euler_rates,
+    integrate_angular_velocity,
+    quat_derivative,
+    quat_kinematics_matrix,
+)
 from ._fitting._align import align_vectors
 from ._fitting._closed_form import horn, kabsch, umeyama
 from ._fitting._degeneracy import fit_is_degenerate
@@ -108,7 +115,9 @@ __all__ = [
     "dyadic",
     "euler_is_gimbal_locked",
     "euler_jacobian",
+    "euler_near_gimbal_lock",
     "euler_rate_matrix",
+    "euler_rates",
     "euler_to_matrix",
     "euler_to_quat",
     "euler_variants",
@@ -119,6 +128,7 @@ __all__ = [
     "gimbal_lock_margin",
     "horn",
     "identify_euler_convention",
+    "integrate_angular_velocity",
     "is_orthogonal",
     "is_rotation",
     "kabsch",
@@ -134,12 +144,14 @@ __all__ = [
     "project_to_rotation",
     "quat_canonicalize",
     "quat_conjugate",
+    "quat_derivative",
     "quat_distance",
     "quat_from_xyzw",
     "quat_group",
     "quat_identity",
     "quat_inverse",
     "quat_jacobian",
+    "quat_kinematics_matrix",
     "quat_left_matrix",
     "quat_mean",
     "quat_multiply",
