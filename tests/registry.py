@@ -101,6 +101,8 @@ KINDS = {
     # SE(3): tangent vectors (rho, phi), rotation angles below pi, and 4x4 transforms.
     "tangent": Kind((6,), lambda rng, s: rng.uniform(-1.5, 1.5, size=s + (6,))),
     "transform": Kind((4, 4), _transform),
+    # A time series of angular velocities, one per step (T = 5).
+    "omegas": Kind((5, 3), lambda rng, s: rng.normal(size=s + (5, 3))),
     # Davenport axes (rows): consecutive ones orthogonal.
     "axes": Kind((3, 3), _davenport_axes),
 }
@@ -198,6 +200,7 @@ F33, F3, F4, F = (3, 3), (3,), (4,), ()
 JACOBIAN_BATCHES = "batches: test_jacobian::test_batch_shapes_jit_vmap_and_dtypes"
 FIT_BATCHES = "batches: test_fitting_classes::test_batch_shapes"
 SE3 = "batches: test_se3::test_batches_jit_vmap_and_float32"
+KINEMATICS_BATCHES = "batches: test_kinematics::test_integrator_gradients_batches_and_bad_values"
 
 ENTRIES = [
     # linalg
@@ -308,6 +311,18 @@ ENTRIES = [
     Entry("so3_left_jacobian_inv", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
     Entry("so3_right_jacobian", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
     Entry("so3_right_jacobian_inv", (V(),), (F33,), batch=False, note=JACOBIAN_BATCHES),
+    # kinematics
+    Entry("quat_kinematics_matrix", (V("omega"),), ((4, 4),)),
+    Entry("quat_derivative", (Q(), V("omega")), (F4,)),
+    Entry(
+        "integrate_angular_velocity",
+        (Q("q0"), _a("omega", "omegas", "(..., T, 3)"), _a("dt", "fraction", batch=False)),
+        ((5, 4),),
+        batch=False,
+        note=KINEMATICS_BATCHES,
+    ),
+    Entry("euler_rates", (E(), V("omega")), (F3,), batch=False, note=KINEMATICS_BATCHES),
+    Entry("euler_near_gimbal_lock", (E(),), (F,), out="bool", batch=False, note=KINEMATICS_BATCHES),
     Entry("se3_exp", (_a("tangent", "tangent", "(..., 6)"),), ((4, 4),), batch=False, note=SE3),
     Entry("se3_log", (_a("T", "transform", "(..., 4, 4)"),), ((6,),), batch=False, note=SE3),
     Entry("singular_values", (_a("J", "jacobian"),), (F3,), batch=False, note=JACOBIAN_BATCHES),

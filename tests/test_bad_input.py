@@ -27,6 +27,7 @@ BAD = {  # expected trailing shape -> (a wrong input, the shape string it must r
     "(..., N, 4)": (np.zeros(3), "(3,)"),
     "(..., 6)": (np.zeros((2, 3)), "(2, 3)"),
     "(..., 4, 4)": (np.zeros((3, 3)), "(3, 3)"),
+    "(..., T, 3)": (np.zeros(3), "(3,)"),
 }
 
 # Every array argument of the registry with a trailing shape: (function, its valid example
@@ -410,6 +411,11 @@ FLAG_CASES = [
     ("so3_right_jacobian", (V3,), "degrees"),
     ("so3_left_jacobian_inv", (V3,), "degrees"),
     ("so3_right_jacobian_inv", (V3,), "degrees"),
+    ("quat_kinematics_matrix", (V3,), "degrees"),
+    ("quat_derivative", (V4, V3), "degrees"),
+    ("integrate_angular_velocity", (V4, np.zeros((2, 3)), 0.1), "degrees"),
+    ("euler_rates", (V3, V3), "degrees"),
+    ("euler_near_gimbal_lock", (V3,), "degrees"),
     ("kabsch", (P, P), "with_translation"),
     ("horn", (P, P), "with_translation"),
     ("umeyama", (P, P), "with_translation"),

@@ -185,6 +185,15 @@ def test_integrator_gradients_batches_and_bad_values():
         )
         out["zero_q"] = jaxrot.integrate_angular_velocity(jnp.zeros(4), omega[0], 0.1)
         out["nan_w"] = jaxrot.integrate_angular_velocity(q0[0], omega[0].at[2].set(jnp.nan), 0.1)
+        # Euler rates: angles (3, 1, 3) against omega (5, 3), and vmap; near-lock flags.
+        a = omega[:, :1] * 0.5
+        out["rates"] = jaxrot.euler_rates(a, omega[0], "ZXY", frame="body")
+        out["rates_vmap"] = jax.vmap(
+            jax.vmap(lambda x, y: jaxrot.euler_rates(x, y, "ZXY", frame="body"), (None, 0)),
+            (0, None),
+        )(a[:, 0], omega[0])
+        out["near"] = jaxrot.euler_near_gimbal_lock(omega * 0.5, "zxz", margin=0.3)
+        out["margin"] = jaxrot.gimbal_lock_margin(omega * 0.5, "zxz")
         return out
 
     out = jax.device_get(run(q0, omega, dts))
@@ -199,6 +208,10 @@ def test_integrator_gradients_batches_and_bad_values():
     assert out["bcast"].shape == (2, 3, 5, 4)
     assert_close(out["bcast"], out["vmap"], 1e-15)
     assert_close(out["per_step_dt"], out["loop"], 1e-15)
+    assert out["rates"].shape == (3, 5, 3)
+    assert_close(out["rates"], out["rates_vmap"], 1e-13)
+    assert out["near"].shape == (3, 5) and out["near"].dtype == bool
+    assert np.array_equal(out["near"], out["margin"] < 0.3)
     assert np.all(np.isnan(out["zero_q"]))
     assert np.all(np.isfinite(out["nan_w"][:2])) and np.all(np.isnan(out["nan_w"][2:]))
     with pytest.raises(ValueError, match=r"integrate_angular_velocity.*`omega`.*\(\.\.\., T, 3\)"):
@@ -232,25 +245,21 @@ def _grid(seq, seed):
 
 
 def test_euler_rates_all_conventions():
+    # Eager, not one program: the 24 conventions share their shapes, so each primitive
+    # compiles once (measured: 6.7 s here against 25.5 s for one jitted program over the 24).
     grids = np.stack([_grid(s, i) for i, s in enumerate(EULER_SEQS)])  # (24, 14, 3)
     w = random_vectors(14, seed=41)
-
-    @fast_jit
-    def run(grids, w):
-        out = {}
-        for i, s in enumerate(EULER_SEQS):
-            a = grids[i]
-            for f in FRAMES:
-                E = jaxrot.euler_rate_matrix(a, s, frame=f)
-                # Row 11 (10^-4 from lock): ω along E's weakest direction.
-                w_f = w.at[11].set(jnp.linalg.svd(E[11])[0][:, -1])
-                out[f"{s}/{f}"] = (E, w_f, jaxrot.euler_rates(a, w_f, s, frame=f))
-            deg = jaxrot.euler_rates(jnp.rad2deg(a), jnp.rad2deg(w), s, degrees=True)
-            out[f"{s}/deg"] = deg
-            out[f"{s}/locked"] = jaxrot.euler_is_gimbal_locked(a, s)
-        return out
-
-    out = jax.device_get(run(grids, w))
+    out = {}
+    for s, a in zip(EULER_SEQS, grids, strict=True):
+        for f in FRAMES:
+            E = np.asarray(jaxrot.euler_rate_matrix(a, s, frame=f))
+            # Row 11 (10^-4 from lock): ω along E's weakest direction.
+            w_f = w.copy()
+            w_f[11] = np.linalg.svd(E[11])[0][:, -1]
+            out[f"{s}/{f}"] = (E, w_f, np.asarray(jaxrot.euler_rates(a, w_f, s, frame=f)))
+        deg = jaxrot.euler_rates(np.rad2deg(a), np.rad2deg(w), s, degrees=True)
+        out[f"{s}/deg"] = np.asarray(deg)
+        out[f"{s}/locked"] = np.asarray(jaxrot.euler_is_gimbal_locked(a, s))
     for s in EULER_SEQS:
         locked = out[f"{s}/locked"]
         assert list(np.flatnonzero(locked)) == [8, 9], s
@@ -310,23 +319,22 @@ def test_near_lock_threshold_and_condition_number():
     grids = np.stack(grids)
     pitch = np.array([[0.2, 89.999, -0.3], [0.2, 90.0 - 0.80, -0.3], [0.2, 90.0 - 0.82, -0.3]])
 
-    @fast_jit
-    def run(grids, pitch):
-        out = {}
-        for i, s in enumerate(EULER_SEQS):
-            out[s] = (
-                jaxrot.euler_rate_matrix(grids[i], s),
-                jaxrot.euler_near_gimbal_lock(grids[i], s, margin=0.5),
-            )
-        out["pitch"] = (
+    # Eager over the 24 conventions: they share their shapes (see above).
+    out = {
+        s: (
+            np.asarray(jaxrot.euler_rate_matrix(grids[i], s)),
+            np.asarray(jaxrot.euler_near_gimbal_lock(grids[i], s, margin=0.5)),
+        )
+        for i, s in enumerate(EULER_SEQS)
+    }
+    out["pitch"] = jax.device_get(
+        (
             jaxrot.euler_rate_matrix(pitch, "xyz", degrees=True),
             jaxrot.euler_near_gimbal_lock(pitch, "xyz", degrees=True),
             jaxrot.euler_is_gimbal_locked(pitch, "xyz", degrees=True),
             jaxrot.euler_near_gimbal_lock(pitch, "xyz", margin=0.0, degrees=True),
         )
-        return out
-
-    out = jax.device_get(run(grids, pitch))
+    )
     for i, s in enumerate(EULER_SEQS):
         E, near = out[s]
         sv = np.linalg.svd(E, compute_uv=False)

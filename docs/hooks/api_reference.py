@@ -25,6 +25,7 @@ SECTIONS = {
     "jaxrot._representations._quaternion": "Quaternions",
     "jaxrot._representations._groups": "Rotation groups",
     "jaxrot._analysis._jacobian": "Jacobians, gimbal lock and SO(3) tangent maps",
+    "jaxrot._analysis._kinematics": "Kinematics: angular velocity and rates",
     "jaxrot._fitting._closed_form": "Fitting rotations to points",
     "jaxrot._fitting._align": "Fitting rotations to points",
     "jaxrot._fitting._solve": "Fitting rotations to points",
