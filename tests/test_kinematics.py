@@ -349,6 +349,8 @@ def test_near_lock_threshold_and_condition_number():
     E, near, locked, never = out["pitch"]
     cond = np.linalg.cond(E[0])
     assert 1.14e5 < cond < 1.15e5, cond  # 1.146e5 at 89.999°
+    m0 = np.linalg.svd(E[0], compute_uv=False)[-1]
+    assert 1.23e-5 < m0 < 1.24e-5, m0  # so rates up to 1 / m0 = 8.1e4 |ω|
     assert not locked[0] and near[0]  # euler_is_gimbal_locked says False there
     # The default margin 1e-2 flags a middle angle within about 0.81° of the lock.
     assert list(near) == [True, True, False]
