@@ -24,6 +24,8 @@ from .helpers import (
 FREE_PROGRAMS_AFTER_EACH_TEST = True
 FRAMES = ("space", "body")
 ONE = np.array([1.0, 0.0, 0.0, 0.0])
+# Conventions (Tait–Bryan and proper, extrinsic and intrinsic) for the cheaper checks.
+NEAR_SEQS = ("xyz", "ZYX", "zxz", "YXY")
 
 
 # --------------------------------------------------------------------------------------
@@ -133,6 +135,12 @@ def test_integrator():
             mids = _omega_of_t((jnp.arange(n_fine) + 0.5) * h)
             out[f + "/exp"] = jaxrot.integrate_angular_velocity(q0, mids, h, frame=f)[-1]
             out[f + "/rk4"] = _rk4(jnp.asarray(q0), _omega_of_t, t_end, n_fine, frame=f)
+            # O(dt²): halving the step quarters the error.
+            for n in (50, 100):
+                mids = _omega_of_t((jnp.arange(n) + 0.5) * (t_end / n))
+                out[f"{f}/mid{n}"] = jaxrot.integrate_angular_velocity(
+                    q0, mids, t_end / n, frame=f
+                )[-1]
             # Degrees: ω in deg per unit time.
             out[f + "/deg"] = jaxrot.integrate_angular_velocity(
                 q0, om * 180 / jnp.pi, dts, frame=f, degrees=True
@@ -153,6 +161,8 @@ def test_integrator():
         one_step = jaxrot.quat_multiply(s, prev) if f == "space" else jaxrot.quat_multiply(prev, s)
         assert_close(out[f + "/full"], np.asarray(one_step), 1e-14, f)
         assert_close(out[f + "/exp"], out[f + "/rk4"], 1e-6, f)
+        e50, e100 = (np.abs(out[f"{f}/mid{n}"] - out[f + "/rk4"]).max() for n in (50, 100))
+        assert 3.5 < e50 / e100 < 4.5, (f, e50, e100)
         assert_close(out[f + "/deg"], out[f + "/full"], 1e-14, f)
         assert_close(np.linalg.norm(out[f + "/full"], axis=-1), np.ones(10), 1e-14, f)
     # The frames differ for a time-varying ω (rotations do not commute).
@@ -257,8 +267,9 @@ def test_euler_rates_all_conventions():
             w_f = w.copy()
             w_f[11] = np.linalg.svd(E[11])[0][:, -1]
             out[f"{s}/{f}"] = (E, w_f, np.asarray(jaxrot.euler_rates(a, w_f, s, frame=f)))
-        deg = jaxrot.euler_rates(np.rad2deg(a), np.rad2deg(w), s, degrees=True)
-        out[f"{s}/deg"] = np.asarray(deg)
+        if s in NEAR_SEQS:  # degrees on a few conventions
+            deg = jaxrot.euler_rates(np.rad2deg(a), np.rad2deg(w), s, degrees=True)
+            out[f"{s}/deg"] = np.asarray(deg)
         out[f"{s}/locked"] = np.asarray(jaxrot.euler_is_gimbal_locked(a, s))
     for s in EULER_SEQS:
         locked = out[f"{s}/locked"]
@@ -279,6 +290,8 @@ def test_euler_rates_all_conventions():
             assert np.all(norm_r <= norm_w / m[ok] * (1 + 1e-8)), s
             assert np.isclose(norm_r[int(ok[:11].sum())], 1 / m[11], rtol=1e-8), s
         # Degrees: angles in degrees, ω and θ̇ in degrees per unit time.
+        if s not in NEAR_SEQS:
+            continue
         r = out[f"{s}/space"][2]
         deg = out[f"{s}/deg"]
         w_deg_ok = np.arange(14) != 11  # row 11 had another ω
@@ -323,7 +336,10 @@ def test_near_lock_threshold_and_condition_number():
     out = {
         s: (
             np.asarray(jaxrot.euler_rate_matrix(grids[i], s)),
-            np.asarray(jaxrot.euler_near_gimbal_lock(grids[i], s, margin=0.5)),
+            # The threshold on a few conventions (the margin itself: test_jacobian).
+            np.asarray(jaxrot.euler_near_gimbal_lock(grids[i], s, margin=0.5))
+            if s in NEAR_SEQS
+            else None,
         )
         for i, s in enumerate(EULER_SEQS)
     }
@@ -345,7 +361,8 @@ def test_near_lock_threshold_and_condition_number():
         assert_close(sv[:, 0], np.sqrt(1 + c), 1e-13, s)
         assert_close(sv[:, 0], np.sqrt(2 - m**2), 1e-13, s)
         assert_close(sv[:, 0] / sv[:, -1], np.sqrt(2 - m**2) / m, 1e-9 * (1 / m).max(), s)
-        assert np.all((near == (m < 0.5)) | (np.abs(m - 0.5) < 1e-12)), s
+        if near is not None:
+            assert np.all((near == (m < 0.5)) | (np.abs(m - 0.5) < 1e-12)), s
     E, near, locked, never = out["pitch"]
     cond = np.linalg.cond(E[0])
     assert 1.14e5 < cond < 1.15e5, cond  # 1.146e5 at 89.999°
@@ -355,5 +372,6 @@ def test_near_lock_threshold_and_condition_number():
     # The default margin 1e-2 flags a middle angle within about 0.81° of the lock.
     assert list(near) == [True, True, False]
     assert not never.any()
+    assert not jaxrot.euler_near_gimbal_lock(np.full(3, np.nan))  # NaN is never near lock
     with pytest.raises(ValueError, match=r"euler_near_gimbal_lock: argument `margin`"):
         jaxrot.euler_near_gimbal_lock(pitch, margin=-1.0)

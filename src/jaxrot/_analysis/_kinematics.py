@@ -140,14 +140,13 @@ def integrate_angular_velocity(
 
     with the exponential `rotvec_to_quat(ω_k dt_k)`. This is the exact solution of
     q̇ = ½ Ω(ω) q ([`jaxrot.quat_derivative`][]) for such an ω, at any step size; for a
-    smooth ω it is a first-order method in dt (sample ω at the step's midpoint for
-    second order). The gradient is finite at ω = 0 (the exponential's Taylor series).
+    smooth ω(t), pass ω at the steps' midpoints: the error is then O(dt²). The gradient
+    is finite at ω = 0 (the exponential's Taylor series).
 
     The steps run sequentially in one `jax.lax.scan`, which compiles in constant time
     (about 0.1 s on CPU for any T). A `jax.lax.associative_scan` (the product is
     associative) would have depth log₂ T instead of T, but compiled in 1.7 s (T = 500)
-    to 3.5 s (T = 4000) on CPU in our measurements; the sequential product's rounding
-    grows at worst like T·ε (1e-10 after 10⁶ steps in float64).
+    to 3.5 s (T = 4000) on CPU in our measurements.
 
     **Arguments:**
 
