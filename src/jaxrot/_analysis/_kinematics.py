@@ -143,10 +143,11 @@ def integrate_angular_velocity(
     smooth ω(t), pass ω at the steps' midpoints: the error is then O(dt²). The gradient
     is finite at ω = 0 (the exponential's Taylor series).
 
-    The steps run sequentially in one `jax.lax.scan`, which compiles in constant time
-    (about 0.1 s on CPU for any T). A `jax.lax.associative_scan` (the product is
-    associative) would have depth log₂ T instead of T, but compiled in 1.7 s (T = 500)
-    to 3.5 s (T = 4000) on CPU in our measurements.
+    The steps run sequentially in one `jax.lax.scan`, whose program does not grow with
+    T. A `jax.lax.associative_scan` (the product is associative) has depth log₂ T
+    instead of T, but measured on CPU (float64, `jax.jit`) it compiled in 3.5 s (T = 500)
+    and 5.2 s (T = 4000) against 0.7 s for the scan, and ran slower (4.6 ms against
+    1.2 ms at T = 4000); it was not measured on GPU.
 
     **Arguments:**
 
