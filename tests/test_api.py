@@ -236,3 +236,42 @@ def test_api_reference_lists_everything():
 def test_private_modules_have_docstrings():
     for mod in {getattr(jaxrot, n).__module__ for n in PUBLIC}:
         assert inspect.getdoc(__import__(mod, fromlist=["_"])), f"{mod} has no docstring"
+
+
+# The public submodule `jaxrot.manifold`: the same rules for its names.
+MANIFOLD = sorted(jaxrot.manifold.__all__)
+
+
+def test_manifold_exports():
+    """Every public name of `jaxrot.manifold` is in its `__all__`, defined in the private
+    room `jaxrot._manifold`, and documented on docs/manifold.md by a `:::` block."""
+    m = jaxrot.manifold
+    assert MANIFOLD and len(MANIFOLD) == len(set(MANIFOLD))
+    unlisted = [n for n in vars(m) if not n.startswith("_") and n not in MANIFOLD]
+    assert not unlisted, f"public names of jaxrot.manifold missing from __all__: {unlisted}"
+    page = (DOCS / "manifold.md").read_text()
+    for n in MANIFOLD:
+        fn = getattr(m, n)
+        assert inspect.isfunction(fn), n
+        assert fn.__module__.startswith("jaxrot._manifold."), f"{n} is defined in {fn.__module__}"
+        assert inspect.unwrap(fn) is not fn, f"manifold.{n} is not wrapped by the import hook"
+        assert re.search(rf"^::: jaxrot\.manifold\.{n}$", page, flags=re.M), f"{n} undocumented"
+
+
+@pytest.mark.parametrize("name", MANIFOLD)
+def test_manifold_function_docstring_and_options(name):
+    fn = getattr(jaxrot.manifold, name)
+    doc = inspect.getdoc(fn)
+    summary = doc.split("\n\n")[0]
+    assert summary.rstrip().endswith("."), f"manifold.{name}: no summary sentence"
+    assert "**Arguments:**" in doc and "**Returns:**" in doc, name
+    assert SHAPES.search(doc), f"manifold.{name}: docstring names no shape"
+    assert IDENTITY.search(doc.split("**Arguments:**")[0]), f"manifold.{name}: no identity"
+    sig = inspect.signature(fn)
+    for p in sig.parameters.values():
+        assert p.annotation is not p.empty, f"manifold.{name}: `{p.name}` has no annotation"
+        assert f"`{p.name}`" in doc.split("**Returns:**")[0], f"manifold.{name}: `{p.name}`"
+        assert p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD), f"{name}(*{p.name})"
+        if p.default is not p.empty:
+            assert p.kind == p.KEYWORD_ONLY, f"manifold.{name}: option `{p.name}`"
+    assert sig.return_annotation is not sig.empty, f"manifold.{name}: no return annotation"

@@ -17,6 +17,7 @@ LAYERS = {
     "_distributions": 3,
     "_objects": 4,
     "_learning": 5,
+    "_manifold": 5,
     "_tools": 5,
 }
 
@@ -48,13 +49,15 @@ def _imports(path: pathlib.Path):
 
 
 MODULES = sorted(p for p in PKG.rglob("*.py") if p.parent != PKG)
+# Public submodules (`jaxrot.manifold`): files at the top that re-export one room.
+PUBLIC_SUBMODULES = {"manifold.py": "_manifold"}
 
 
 def test_every_room_is_known():
     rooms = {p.parent.name for p in MODULES}
     assert rooms <= set(LAYERS), rooms - set(LAYERS)
     top = {p.name for p in PKG.glob("*.py")}
-    assert top == {"__init__.py", "__main__.py"}, top
+    assert top == {"__init__.py", "__main__.py", *PUBLIC_SUBMODULES}, top
 
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PKG)))
@@ -88,3 +91,18 @@ def test_init_only_reexports():
             )
         )
         assert ok, f"__init__.py line {node.lineno}: only imports, __version__ and __all__"
+
+
+@pytest.mark.parametrize("name", sorted(PUBLIC_SUBMODULES))
+def test_public_submodules_only_reexport_their_room(name):
+    """`jaxrot/manifold.py` holds imports from its room and `__all__`, nothing else."""
+    path = PKG / name
+    tree = ast.parse(path.read_text())
+    for node in tree.body:
+        ok = isinstance(node, ast.ImportFrom | ast.Expr) or (
+            isinstance(node, ast.Assign)
+            and all(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets)
+        )
+        assert ok, f"{name} line {node.lineno}: only imports and __all__"
+    rooms = {_room(mod) for _, mod in _imports(path)}
+    assert rooms == {PUBLIC_SUBMODULES[name]}, rooms

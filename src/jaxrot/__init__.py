@@ -1,5 +1,6 @@
 """jaxrot: differentiable 3D rotations for JAX."""
 
+from . import manifold as manifold  # the public submodule jaxrot.manifold
 from ._analysis._jacobian import (
     euler_jacobian,
     euler_rate_matrix,

@@ -1,0 +1,23 @@
+"""`jaxrot.manifold`: tangent-space calculus over pytrees that hold `Rotation` and
+`RigidTransform` leaves (right perturbation, `x (+) d = x exp(d)`); see docs/manifold.md.
+Re-exports only."""
+
+from ._manifold._tangent import (
+    apply_updates,
+    grad,
+    retract,
+    rminus,
+    rplus,
+    value_and_grad,
+    zero_tangents,
+)
+
+__all__ = [
+    "apply_updates",
+    "grad",
+    "retract",
+    "rminus",
+    "rplus",
+    "value_and_grad",
+    "zero_tangents",
+]
