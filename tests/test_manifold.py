@@ -95,53 +95,66 @@ def _canonical(q, msg):
 
 
 def test_round_trips_and_right_perturbation_identities():
-    """rplus(x, rminus(y, x)) == y for batch shapes (), (5,), (2, 3) of a mixed pytree;
-    on the (5,) batch (an identity and half-turns in it), rminus(rplus(x, d), x) == d,
-    rplus == retract == apply_updates, and the identities against SciPy's `expm`/`logm`."""
+    """On a mixed pytree of batch shape (5,) (an identity and half-turns in it):
+    rplus(x, rminus(y, x)) == y, rminus(rplus(x, d), x) == d, rplus(x, 0) == x, canonical
+    storage, rplus == retract == apply_updates, and the right-perturbation identities
+    against SciPy's `expm`/`logm`. Batch shapes (), (5,), (2, 3): the shapes and dtypes of
+    every result, traced only (each batch shape compiled costs seconds; the float32 test
+    runs the (2, 3) round trip, the gradient test vmaps down to single leaves)."""
     rng = np.random.default_rng(0)
     xa = {str(s): _arrays(rng, s) for s in SHAPES}
     ya = {str(s): _arrays(rng, s) for s in SHAPES}
     d = _small_tangents(rng, (5,))
+    d = jax.tree.map(lambda v: np.concatenate([np.zeros_like(v[:1]), v[1:]]), d)  # d[0] = 0
+    # x^-1 y a half-turn (pi about x) for the last element of the (5,) batch: rminus at
+    # |phi| = pi. q (0, 1, 0, 0) = (-x, w, z, -y) for q = (w, x, y, z).
+    w_, x_, y_, z_ = xa[str((5,))]["R"][-1]
+    ya[str((5,))]["R"][-1] = [-x_, w_, z_, -y_]
+
+    def shapes(xa, ya):
+        x = {k: _objects(v) for k, v in xa.items()}
+        y = {k: _objects(v) for k, v in ya.items()}
+        y_again = manifold.rplus(x, manifold.rminus(y, x))
+        return manifold.zero_tangents(x), (y_again, y)
+
+    zeros, (y_again, y) = jax.eval_shape(shapes, xa, ya)
+    assert jax.tree.structure(y_again) == jax.tree.structure(y)
+    assert jax.tree.map(lambda v: (v.shape, v.dtype), y_again) == jax.tree.map(
+        lambda v: (v.shape, v.dtype), y
+    )
+    for s in SHAPES:
+        z = zeros[str(s)]
+        assert (z["R"].shape, z["T"].shape, z["a"].shape) == (s + (3,), s + (6,), s + (2,))
+        assert all(v.dtype == jnp.float64 for v in z.values())
 
     @fast_jit
     def program(xa, ya, d):
-        x = {k: _objects(v) for k, v in xa.items()}
-        y = {k: _objects(v) for k, v in ya.items()}
-        k = str((5,))
-        # x^-1 y a half-turn for the last element of the (5,) batch: rminus at |phi| = pi.
-        half = Rotation.from_quat(jnp.asarray(HALF_TURN), scalar_first=True)
-        yq = y[k]["R"].wxyz.at[-1].set((x[k]["R"][-1] * half).wxyz)
-        y[k]["R"] = Rotation.from_quat(yq, scalar_first=True)
-        x5, y5 = x[k], y[k]
-        y_again = manifold.rplus(x, manifold.rminus(y, x))
-        x_plus_d = manifold.rplus(x5, d)
+        x, y = _objects(xa), _objects(ya)
+        y_minus_x = manifold.rminus(y, x)
+        y_again = manifold.rplus(x, y_minus_x)
+        x_plus_d = manifold.rplus(x, d)
         return {
             "x": _mats(x),
             "y": _mats(y),
             "y_again": _mats(y_again),
-            "y_again_q": [(v["R"].wxyz, v["T"].wxyz) for v in y_again.values()],
             "zeros": manifold.zero_tangents(x),
-            "x_plus_0": _mats(manifold.rplus(x5, manifold.zero_tangents(x5))),
-            "d_again": manifold.rminus(x_plus_d, x5),
+            "q": (y_again["R"].wxyz, y_again["T"].wxyz, x_plus_d["R"].wxyz, x_plus_d["T"].wxyz),
+            "d_again": manifold.rminus(x_plus_d, x),
             "x_plus_d": _mats(x_plus_d),
-            "x_plus_d_q": (x_plus_d["R"].wxyz, x_plus_d["T"].wxyz),
-            "y_minus_x": manifold.rminus(y5, x5),
+            "y_minus_x": y_minus_x,
         }
 
-    out = jax.tree.map(np.asarray, program(xa, ya, d))
-    for s in SHAPES:
-        k = str(s)
-        for leaf in ("R", "T", "a"):
-            assert_close(out["y_again"][k][leaf], out["y"][k][leaf], 1e-12, f"{s} {leaf}")
-        z = out["zeros"][k]
-        assert z["R"].shape == s + (3,) and z["T"].shape == s + (6,) and z["a"].shape == s + (2,)
-        assert all(v.dtype == np.float64 and not np.any(v) for v in z.values())
-    for q in jax.tree.leaves((out["y_again_q"], out["x_plus_d_q"])):
+    k = str((5,))
+    out = jax.tree.map(np.asarray, program(xa[k], ya[k], d))
+    for leaf in ("R", "T", "a"):
+        assert_close(out["y_again"][leaf], out["y"][leaf], 1e-12, f"{leaf}: rplus(x, rminus(y, x))")
+        assert not np.any(out["zeros"][leaf]), "zero_tangents"
+    for q in out["q"]:
         _canonical(q, "canonical storage")
-    x5, y5 = out["x"][str((5,))], out["y"][str((5,))]
+    x5, y5 = out["x"], out["y"]
     for leaf in ("R", "T", "a"):
         assert_close(out["d_again"][leaf], d[leaf], 1e-10, f"{leaf}: rminus(rplus(x, d), x)")
-        assert_close(out["x_plus_0"][leaf], x5[leaf], 1e-15, f"{leaf}: rplus(x, 0)")
+        assert_close(out["x_plus_d"][leaf][0], x5[leaf][0], 1e-15, f"{leaf}: rplus(x, 0)")
 
     # retract and apply_updates are rplus: the same program (traced, not compiled).
     def jaxpr(fn):
@@ -176,7 +189,8 @@ def _loss(x, targets):
     transforms, Euclidean for arrays."""
     p = jnp.asarray([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0], [1.0, 1.0, 1.0]])
     r = jnp.sum((x["R"].as_matrix() - targets["R"].as_matrix()) ** 2)
-    moved = x["T"].apply(p[:, None, :]) - targets["T"].apply(p[:, None, :])
+    p = p.reshape((4,) + (1,) * len(x["T"].shape) + (3,))  # broadcasts against the batch
+    moved = x["T"].apply(p) - targets["T"].apply(p)
     return r + jnp.sum(moved**2) + jnp.sum((x["a"] - targets["a"]) ** 2)
 
 
@@ -198,26 +212,30 @@ def test_grad_matches_finite_differences_at_identity_and_half_turn():
             return _loss(manifold.rplus(x, unravel(v)), targets)
 
         h = 1e-6
-        fd = jax.vmap(lambda e: (along(h * e) - along(-h * e)) / (2 * h))(jnp.eye(flat0.size))
+        eye = jnp.eye(flat0.size)
+        f = jax.vmap(along)(jnp.concatenate([h * eye, -h * eye]))  # one traced copy
+        fd = (f[: flat0.size] - f[flat0.size :]) / (2 * h)
         value, g = manifold.value_and_grad(_loss)(x, targets)
-        # argnums as a tuple with has_aux, on a small function of a single rotation and an
-        # array (the Euclidean argument gets its ordinary gradient).
-        r = x["R"][2]
+        # argnums as a tuple with has_aux, jacfwd and vmap, on a small function of the
+        # rotations and an array (the Euclidean argument gets its ordinary gradient).
+        r = x["R"]
 
         def small(r, w):
-            return jnp.sum(r.as_matrix()[0] * w[:3]) + jnp.sum(w**2), w
+            return jnp.sum(jnp.einsum("...j,j->...", r.as_matrix()[..., 0, :], w[:3])) + jnp.sum(
+                w**2
+            ), w
 
         (v2, aux), (gr, gw) = manifold.value_and_grad(small, argnums=(0, 1), has_aux=True)(r, w)
         gr_aux, aux2 = manifold.grad(small, has_aux=True)(r, w)
-        gr_fwd = jax.jacfwd(lambda d: small(manifold.rplus(r, d), w)[0])(jnp.zeros(3))
+        gr_fwd = jax.jacfwd(lambda d: small(manifold.rplus(r, d), w)[0])(jnp.zeros((3, 3)))
+        gr_vmap = jax.vmap(manifold.grad(lambda r: small(r, w)[0]))(r)
         return {
             "value": value,
             "direct": _loss(x, targets),
             "grad": ravel_pytree(g)[0],
             "fd": fd,
             "jacfwd": jax.jacfwd(along)(flat0),
-            "small": (v2, small(r, w)[0], aux, gr, gw, gr_aux, aux2, gr_fwd),
-            "vmap": ravel_pytree(jax.vmap(manifold.grad(_loss))(x, targets))[0],
+            "small": (v2, small(r, w)[0], aux, gr, gw, gr_aux, aux2, gr_fwd, gr_vmap),
         }
 
     out = jax.tree.map(np.asarray, program(xa, ta, w))
@@ -229,21 +247,22 @@ def test_grad_matches_finite_differences_at_identity_and_half_turn():
     assert_close(out["grad"], out["fd"], 1e-7, "manifold.grad vs finite differences")
     assert_close(out["jacfwd"], out["grad"], 1e-12, "jacfwd")
     assert_close(out["value"], out["direct"], 0.0, "value")
-    # vmap over single elements: the loss is a sum over elements (the array leaf's rows).
-    assert_close(out["vmap"], out["grad"], 1e-12, "vmap of grad")
-    v2, direct, aux, gr, gw, gr_aux, aux2, gr_fwd = out["small"]
+    v2, direct, aux, gr, gw, gr_aux, aux2, gr_fwd, gr_vmap = out["small"]
     assert_close(v2, direct, 0.0, "value with argnums tuple")
     assert_close(aux, w, 0.0, "aux")
     assert_close(aux2, w, 0.0, "aux of grad")
-    assert_close(gr, gr_fwd, 1e-12, "tangent gradient of a single rotation")
+    assert np.all(np.isfinite(gr)) and np.abs(gr).max() > 0.1
+    assert_close(gr, gr_fwd, 1e-12, "tangent gradients of the rotations: jacfwd")
+    # vmap over single rotations: the function is a sum over them.
+    assert_close(gr_vmap, gr, 1e-12, "vmap of grad")
     assert_close(gr_aux, gr, 0.0, "grad with has_aux")
-    row0 = SpRotation.from_quat(xa["R"][2], scalar_first=True).as_matrix()[0]
-    assert_close(gw, 2 * w + np.append(row0, 0.0), 1e-12, "Euclidean gradient of w")
+    rows0 = SpRotation.from_quat(xa["R"], scalar_first=True).as_matrix()[:, 0, :].sum(0)
+    assert_close(gw, 2 * w + np.append(rows0, 0.0), 1e-12, "Euclidean gradient of w")
 
 
 def test_float32_keeps_dtype_and_round_trips():
     rng = np.random.default_rng(2)
-    xa, ya, ta = (jax.tree.map(np.float32, _arrays(rng, (5,))) for _ in range(3))
+    xa, ya, ta = (jax.tree.map(np.float32, _arrays(rng, (2, 3))) for _ in range(3))
 
     @fast_jit
     def program(xa, ya, ta):
@@ -286,13 +305,12 @@ def test_momentum_sgd_on_the_manifold_converges_and_stays_on_the_groups():
             return (manifold.apply_updates(x, updates), m), loss
 
         (x, m), losses = jax.lax.scan(step, (x0, state0), None, length=300)
-        g = manifold.grad(_loss)(x0, targets)
-        global_norm = jnp.sqrt(sum(jnp.sum(v**2) for v in jax.tree.leaves(g)))
-        structure = jax.tree.structure(g), jax.tree.structure(m), jax.tree.structure(state0)
-        leaves_are_arrays = all(isinstance(v, jax.Array) for v in jax.tree.leaves(g))
+        (_, m1), _ = step((x0, state0), None)  # the state after one step: the gradient
+        global_norm = jnp.sqrt(sum(jnp.sum(v**2) for v in jax.tree.leaves(m1)))
+        structure = jax.tree.structure(m1), jax.tree.structure(m), jax.tree.structure(state0)
+        leaves_are_arrays = all(isinstance(v, jax.Array) for v in jax.tree.leaves(m1))
         return {
             "losses": losses,
-            "final": _loss(x, targets),
             "q": (x["R"].wxyz, x["T"].wxyz),
             "x": _mats(x),
             "targets": _mats(targets),
@@ -305,7 +323,7 @@ def test_momentum_sgd_on_the_manifold_converges_and_stays_on_the_groups():
     assert out["same"] and out["plain"]
     losses = out["losses"]
     assert np.isfinite(out["norm"]) and out["norm"] > 1.0
-    assert losses[0] > 1.0 and out["final"] < 1e-6 * losses[0], (losses[0], out["final"])
+    assert losses[0] > 1.0 and losses[-1] < 1e-6 * losses[0], (losses[0], losses[-1])
     for q in out["q"]:
         assert_close(np.linalg.norm(q, axis=-1), np.ones(4), 1e-12, "unit")
         _canonical(q, "canonical after SGD")
@@ -314,25 +332,32 @@ def test_momentum_sgd_on_the_manifold_converges_and_stays_on_the_groups():
 
 
 def test_bad_shapes_raise_at_trace_time_naming_everything():
-    x = {"R": Rotation.identity(5), "T": RigidTransform.identity(5), "a": np.zeros(2)}
-    z = manifold.zero_tangents(x)
+    """On abstract values (`eval_shape`, `lower`): the errors come before any operation."""
+    x, rt5, r4 = jax.eval_shape(
+        lambda: (
+            {"R": Rotation.identity(5), "T": RigidTransform.identity(5), "a": jnp.zeros(2)},
+            RigidTransform.identity(5),
+            Rotation.identity(4),
+        )
+    )
+    z = jax.tree.map(lambda v: np.zeros(v.shape), jax.eval_shape(manifold.zero_tangents, x))
     bad = dict(z, R=np.zeros((5, 4)))
     msg = r"manifold\.rplus: argument `delta` must have shape \(5, 3\) .*Rotation.*got \(5, 4\)"
     with pytest.raises(ValueError, match=msg):
-        manifold.rplus(x, bad)
+        jax.eval_shape(manifold.rplus, x, bad)
     with pytest.raises(ValueError, match=msg):
-        jax.jit(manifold.rplus)(x, bad)
+        jax.jit(manifold.rplus).lower(x, bad)
     with pytest.raises(ValueError, match=r"manifold\.apply_updates: argument `updates` .*\(5, 6\)"):
-        manifold.apply_updates(x, dict(z, T=np.zeros((5, 3))))
+        jax.eval_shape(manifold.apply_updates, x, dict(z, T=np.zeros((5, 3))))
     with pytest.raises(
         ValueError, match=r"manifold\.retract: argument `delta` .*\(2,\).*got \(3,\)"
     ):
-        manifold.retract(x, dict(z, a=np.zeros(3)))
+        jax.eval_shape(manifold.retract, x, dict(z, a=np.zeros(3)))
     with pytest.raises(ValueError, match=r"manifold\.rminus: argument `y` .*Rotation of shape"):
-        manifold.rminus(dict(x, R=RigidTransform.identity(5)), x)
+        jax.eval_shape(manifold.rminus, dict(x, R=rt5), x)
     with pytest.raises(ValueError, match=r"manifold\.rminus: argument `y` .*\(5,\).*got.*\(4,\)"):
-        manifold.rminus(dict(x, R=Rotation.identity(4)), x)
+        jax.eval_shape(manifold.rminus, dict(x, R=r4), x)
     with pytest.raises(TypeError, match=r"manifold\.grad: `argnums`"):
-        without_hook(manifold.grad)(lambda x: 0.0, argnums=(0.5,))(x)
+        jax.eval_shape(without_hook(manifold.grad)(lambda x: 0.0, argnums=(0.5,)), x)
     with pytest.raises(ValueError, match=r"manifold\.value_and_grad: `argnums` 2"):
-        manifold.value_and_grad(lambda x: 0.0, argnums=2)(x)
+        jax.eval_shape(manifold.value_and_grad(lambda x: 0.0, argnums=2), x)
