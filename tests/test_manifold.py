@@ -117,12 +117,17 @@ def test_round_trips_and_right_perturbation_identities():
         y_again = manifold.rplus(x, manifold.rminus(y, x))
         return manifold.zero_tangents(x), (y_again, y)
 
-    zeros, (y_again, y) = jax.eval_shape(shapes, xa, ya)
+    traced = [str(s) for s in SHAPES if s != (5,)]  # (5,) is compiled below
+    zeros, (y_again, y) = jax.eval_shape(
+        shapes, {k: xa[k] for k in traced}, {k: ya[k] for k in traced}
+    )
     assert jax.tree.structure(y_again) == jax.tree.structure(y)
     assert jax.tree.map(lambda v: (v.shape, v.dtype), y_again) == jax.tree.map(
         lambda v: (v.shape, v.dtype), y
     )
     for s in SHAPES:
+        if str(s) not in traced:
+            continue
         z = zeros[str(s)]
         assert (z["R"].shape, z["T"].shape, z["a"].shape) == (s + (3,), s + (6,), s + (2,))
         assert all(v.dtype == jnp.float64 for v in z.values())

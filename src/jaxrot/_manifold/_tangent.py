@@ -73,28 +73,25 @@ def _rplus_leaf(fn: str, name: str, x, d):
     return as_float(x, "x", fn=fn) + d
 
 
+def _leaf_name(v) -> str:
+    """`Rotation of shape (5,)`, `array of shape (2,)`: for error messages."""
+    if _is_group(v):
+        return f"{type(v).__name__} of shape {_fmt_shape(tuple(v.shape))}"
+    return f"array of shape {_fmt_shape(tuple(jnp.shape(v)))}"
+
+
 def _rminus_leaf(fn: str, y, x):
-    if _is_group(x) or _is_group(y):
-        if type(x) is not type(y) or tuple(x.shape) != tuple(y.shape):
-            got = type(y).__name__ if _is_group(y) else "an array"
-            raise ValueError(
-                f"{fn}: argument `y` must match `x` leaf by leaf: expected a "
-                f"{type(x).__name__ if _is_group(x) else 'array'} of shape "
-                f"{_fmt_shape(tuple(jnp.shape(x) if not _is_group(x) else x.shape))}, got "
-                f"{got} of shape "
-                f"{_fmt_shape(tuple(y.shape if _is_group(y) else jnp.shape(y)))}"
-            )
-        if isinstance(x, Rotation):
-            return (x.inv() * y).as_rotvec()
-        return (x.inv() * y).as_exp_coords()
-    x = as_float(x, "x", fn=fn)
-    y = as_float(y, "y", fn=fn)
-    if x.shape != y.shape:
+    same_type = type(x) is type(y) if _is_group(x) or _is_group(y) else True
+    if not same_type or _tangent_shape(x) != _tangent_shape(y):
         raise ValueError(
-            f"{fn}: argument `y` must have shape {_fmt_shape(tuple(x.shape))} (an array "
-            f"leaf of `x`), got {_fmt_shape(tuple(y.shape))}"
+            f"{fn}: argument `y` must match `x` leaf by leaf: expected a {_leaf_name(x)}, "
+            f"got a {_leaf_name(y)}"
         )
-    return y - x
+    if isinstance(x, Rotation):
+        return (x.inv() * y).as_rotvec()
+    if isinstance(x, RigidTransform):
+        return (x.inv() * y).as_exp_coords()
+    return as_float(y, "y", fn=fn) - as_float(x, "x", fn=fn)
 
 
 def _rplus_tree(fn: str, name: str, x, delta):
