@@ -307,21 +307,22 @@ def test_momentum_sgd_on_the_manifold_converges_and_stays_on_the_groups():
             loss, g = manifold.value_and_grad(_loss)(x, targets)
             m = jax.tree.map(lambda m, g: beta * m + g, m, g)  # the optimiser's state
             updates = jax.tree.map(lambda m: -lr * m, m)
-            return (manifold.apply_updates(x, updates), m), loss
+            # optax's global norm of the gradient: leaves are plain arrays.
+            norm = jnp.sqrt(sum(jnp.sum(v**2) for v in jax.tree.leaves(g)))
+            # Checked while tracing: the gradients have the structure of the state.
+            assert all(isinstance(v, jax.Array) for v in jax.tree.leaves(g))
+            assert jax.tree.structure(g) == jax.tree.structure(state0)
+            return (manifold.apply_updates(x, updates), m), (loss, norm)
 
-        (x, m), losses = jax.lax.scan(step, (x0, state0), None, length=300)
-        (_, m1), _ = step((x0, state0), None)  # the state after one step: the gradient
-        global_norm = jnp.sqrt(sum(jnp.sum(v**2) for v in jax.tree.leaves(m1)))
-        structure = jax.tree.structure(m1), jax.tree.structure(m), jax.tree.structure(state0)
-        leaves_are_arrays = all(isinstance(v, jax.Array) for v in jax.tree.leaves(m1))
+        (x, m), (losses, norms) = jax.lax.scan(step, (x0, state0), None, length=300)
         return {
             "losses": losses,
             "q": (x["R"].wxyz, x["T"].wxyz),
             "x": _mats(x),
             "targets": _mats(targets),
-            "norm": global_norm,
-            "same": (structure[0] == structure[1] == structure[2]) and leaves_are_arrays,
-            "plain": structure[0] == jax.tree.structure({"R": 0, "T": 0, "a": 0}),
+            "norm": norms[0],
+            "same": jax.tree.structure(m) == jax.tree.structure(state0),
+            "plain": jax.tree.structure(m) == jax.tree.structure({"R": 0, "T": 0, "a": 0}),
         }
 
     out = jax.tree.map(np.asarray, program(ta))

@@ -1,2 +1,3 @@
-"""Lie groups: SO(3) tangent Jacobians, SE(3) exp and log, and the cubic rotation spline
-(the manifold layer follows)."""
+"""Lie groups: SO(3) tangent Jacobians, SE(3) exp and log, and the cubic rotation spline,
+on arrays (the pytree layer over `Rotation` and `RigidTransform`, `jaxrot.manifold`, is
+the room `_manifold`)."""
