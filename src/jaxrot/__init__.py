@@ -25,6 +25,7 @@ from ._fitting._degeneracy import fit_is_degenerate
 from ._fitting._solve import fit_rotation
 from ._fitting._status import FitResult, FitStatus
 from ._lie._se3 import se3_exp, se3_log
+from ._manifold._averaging import average_rotations
 from ._lie._so3 import (
     so3_left_jacobian,
     so3_left_jacobian_inv,
@@ -106,6 +107,7 @@ __all__ = [
     "FitResult",
     "FitStatus",
     "align_vectors",
+    "average_rotations",
     "RigidTransform",
     "Rotation",
     "RotationSpline",
