@@ -113,7 +113,8 @@ class Arg:
     """A positional argument of a public function.
 
     - `name`: the parameter's name (as in the signature).
-    - `kind`: a key of `KINDS` (arrays), or "key", "scipy", "jaxlie" (objects).
+    - `kind`: a key of `KINDS` (arrays), or "key", "scipy", "jaxlie",
+      "rotations" (a `Rotation` of shape (5,)) (objects).
     - `batch`: takes leading batch axes and broadcasts them against the other batched
       arguments.
     - `diff`: differentiable (the gradient tests' inputs).
@@ -263,6 +264,14 @@ ENTRIES = [
     Entry("quat_distance", (Q(), Q("r")), (F,)),
     Entry("matrix_distance", (R33("R1"), R33("R2")), (F,)),
     Entry("quat_mean", (_a("q", "quats", "(..., N, 4)"), WEIGHTS), (F4,)),
+    Entry(
+        "average_rotations",
+        (_a("rotations", "rotations", batch=False, diff=False),),
+        (F4,),
+        options={"method": "median"},
+        batch=False,
+        note="takes a Rotation; batches, weights, gradients, bad values: test_averaging",
+    ),
     Entry(
         "quat_identity",
         (),
@@ -424,6 +433,8 @@ def _object(kind, seed):
         import jax
 
         return jax.random.key(seed)
+    if kind == "rotations":
+        return jaxrot.Rotation.from_quat(sample("quats", (), seed), scalar_first=True)
     q = sample("quat", (), seed)
     if kind == "scipy":
         from scipy.spatial.transform import Rotation

@@ -26,10 +26,11 @@ CLASSES = [n for n in PUBLIC if inspect.isclass(getattr(jaxrot, n))]
 # `euler_to_matrix(a, "zyx")`. `weights` and `dtype` are options: keyword-only.
 POSITIONAL_OPTIONS = {"seq", "u", "shape"}
 # SciPy's signatures, kept where jaxrot offers SciPy's function:
-# `Rotation.align_vectors(a, b, weights=None, return_sensitivity=False)`.
-SCIPY_POSITIONAL = {("align_vectors", "weights")}
+# `Rotation.align_vectors(a, b, weights=None, return_sensitivity=False)`, and
+# `Rotation.mean(weights=None)`, kept by `average_rotations(rotations, weights=None)`.
+SCIPY_POSITIONAL = {("align_vectors", "weights"), ("average_rotations", "weights")}
 # Required parameters that are not arrays (so need no jaxtyping annotation).
-NON_ARRAY_PARAMETERS = {"key", "rotation", "so3"}
+NON_ARRAY_PARAMETERS = {"key", "rotation", "rotations", "so3"}
 JAXTYPING = re.compile(r"\b(Float|Shaped|Bool|Int|Integer|UInt|Real|Num|Inexact|Complex|Key)\[")
 IDENTITY = re.compile(r"=|≅|≤|≥|\\cong|\\le|\\ge|\\in")
 SHAPES = re.compile(r"\(\.\.\.|shape")

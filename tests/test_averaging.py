@@ -130,16 +130,15 @@ def _grad_program(method, q0, w0, dirs):
         d0 = jnp.zeros(q0.shape[:-1] + (3,))
         gd, gw = jax.grad(f, argnums=(1, 2))(q0, d0, w0)
         rev = jnp.sum(gd * u) + jnp.sum(gw * v)
-        fwd = jax.jvp(lambda d, w: f(q0, d, w), (d0, w0), (u, v))[1]
-        return rev, fwd
+        # One forward-mode program gives the jvp at 0 and the values at +-h (the central
+        # difference): jvp at t * (u, v) for t = 0, h, -h.
+        h = 1e-6
+        vals, tans = jax.vmap(
+            lambda t: jax.jvp(lambda d, w: f(q0, d, w), (t * u, w0 + t * v), (u, v))
+        )(jnp.array([0.0, h, -h]))
+        return rev, tans[0], (vals[1] - vals[2]) / (2 * h)
 
-    h = 1e-6
-    u, v = dirs
-    fd = jax.vmap(
-        lambda q0, u, v: (f(q0, h * u, w0 + h * v) - f(q0, -h * u, w0 - h * v)) / (2 * h)
-    )(q0, u, v)
-    rev, fwd = jax.vmap(one)(q0, u, v)
-    return fd, rev, fwd
+    return jax.vmap(one)(q0, *dirs)
 
 
 def test_gradients_match_finite_differences():
@@ -153,7 +152,7 @@ def test_gradients_match_finite_differences():
     w0 = jnp.asarray(rng.uniform(0.5, 1.5, 6))
     dirs = (jnp.asarray(rng.normal(size=(P, 6, 3))), jnp.asarray(rng.normal(size=(P, 6))))
     prog = fast_jit(lambda: [_grad_program(m, q0, w0, dirs) for m in METHODS])
-    for m, (fd, rev, fwd) in zip(METHODS, prog(), strict=True):
+    for m, (rev, fwd, fd) in zip(METHODS, prog(), strict=True):
         assert np.all(np.isfinite(rev)) and np.all(np.isfinite(fwd)), m
         assert_close(rev, fwd, 1e-9, m)
         assert_close(rev[:2], fd[:2], 1e-6, m)

@@ -25,13 +25,13 @@ from ._fitting._degeneracy import fit_is_degenerate
 from ._fitting._solve import fit_rotation
 from ._fitting._status import FitResult, FitStatus
 from ._lie._se3 import se3_exp, se3_log
-from ._manifold._averaging import average_rotations
 from ._lie._so3 import (
     so3_left_jacobian,
     so3_left_jacobian_inv,
     so3_right_jacobian,
     so3_right_jacobian_inv,
 )
+from ._manifold._averaging import average_rotations
 from ._objects._rigid_transform import RigidTransform
 from ._objects._rotation import Rotation
 from ._objects._slerp import Slerp

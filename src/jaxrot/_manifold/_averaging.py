@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import ArrayLike
 
 from .._fitting._averaging import DEFAULT_ITERATIONS, METHODS, average_quats
 from .._fitting._losses import LOSSES
-from .._numerics._checks import _fmt_shape, common_float, float_input
+from .._numerics._checks import RealArrayLike, _fmt_shape, common_float, float_input
 from .._objects._rotation import Rotation
 
 _FN = "average_rotations"
@@ -17,7 +16,7 @@ _FN = "average_rotations"
 
 def average_rotations(
     rotations: Rotation,
-    weights: ArrayLike | None = None,
+    weights: RealArrayLike | None = None,
     *,
     method: str = "chordal",
     iterations: int | None = None,
