@@ -34,6 +34,7 @@ SECTIONS = {
     "jaxrot._lie._se3": "SE(3): exponential and logarithm",
     "jaxrot._objects._rotation": "Rotation objects",
     "jaxrot._objects._rigid_transform": "Rigid transforms",
+    "jaxrot._manifold._averaging": "Rotation averaging",
     "jaxrot._tools._detective": "Convention detective",
     "jaxrot._tools._interop": "Interop (SciPy, jaxlie)",
 }
