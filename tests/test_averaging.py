@@ -151,8 +151,10 @@ def test_gradients_match_finite_differences():
     q0 = jnp.asarray(np.stack([q, q, dup, dup]))
     w0 = jnp.asarray(rng.uniform(0.5, 1.5, 6))
     dirs = (jnp.asarray(rng.normal(size=(P, 6, 3))), jnp.asarray(rng.normal(size=(P, 6))))
-    prog = fast_jit(lambda: [_grad_program(m, q0, w0, dirs) for m in METHODS])
-    for m, (rev, fwd, fd) in zip(METHODS, prog(), strict=True):
+    # The chordal mean is quat_mean: test_gradients::test_quat_mean_gradients.
+    iterative = METHODS[1:]
+    prog = fast_jit(lambda: [_grad_program(m, q0, w0, dirs) for m in iterative])
+    for m, (rev, fwd, fd) in zip(iterative, prog(), strict=True):
         assert np.all(np.isfinite(rev)) and np.all(np.isfinite(fwd)), m
         assert_close(rev, fwd, 1e-9, m)
         assert_close(rev[:2], fd[:2], 1e-6, m)

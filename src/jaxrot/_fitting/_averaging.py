@@ -16,12 +16,13 @@ import jax
 import jax.numpy as jnp
 
 from .._numerics._safe import guarded, safe_norm
-from .._representations._axis_angle import quat_to_rotvec, rotvec_to_quat
 from .._representations._quaternion import (
-    quat_canonicalize,
-    quat_conjugate,
+    _canonical,
+    _conj,
+    _exp_unit,
+    _log_unit,
+    _product,
     quat_mean,
-    quat_multiply,
 )
 from ._losses import default_loss_scale, irls_weight
 
@@ -35,11 +36,14 @@ LOSS_SCALE_FLOOR = 1e-6
 
 def residuals(x, q):
     """$v_i = \\log(x^{-1} q_i)$, shape `(N, 3)`: the samples in the tangent at `x`."""
-    return quat_to_rotvec(quat_multiply(quat_conjugate(x)[None, :], q))
+    # The unchecked kernels of quat_multiply and quat_to_rotvec: the loop bodies are
+    # traced and compiled once per method and derivative, so lean bodies compile faster.
+    rel = _canonical(_product(jnp.broadcast_to(_conj(x), q.shape), q))
+    return _log_unit(rel, q.dtype)
 
 
 def _move(x, delta):
-    return quat_canonicalize(quat_multiply(x, rotvec_to_quat(delta)))
+    return _canonical(_product(x, _exp_unit(delta)))
 
 
 def _weighted_step(x, q, w):
