@@ -46,27 +46,30 @@ def _move(x, delta):
     return _canonical(_product(x, _exp_unit(delta)))
 
 
-def _weighted_step(x, q, w):
-    """One Karcher step (Hartley, Trumpf, Dai and Li 2013, "Rotation averaging", Alg. 1):
-    $x \\exp(\\sum_i w_i v_i / \\sum_i w_i)$."""
-    v = residuals(x, q)
+def _step(x, v, w):
+    r"""One Karcher step (Hartley, Trumpf, Dai and Li 2013, "Rotation averaging", Alg. 1)
+    with the residuals `v` at `x`: $x \exp(\sum_i w_i v_i / \sum_i w_i)$."""
     total = jnp.sum(w)
     delta = jnp.sum(w[:, None] * v, axis=0) / guarded(total > 0, lambda t: t, total, 1.0)
     return _move(x, delta)
 
 
-def _weiszfeld_weights(x, q, w):
-    """$w_i / d_i$ with $d_i = |v_i|$; a sample that the estimate coincides with
-    ($d_i = 0$) is left out of the step (Hartley, Aftab and Trumpf 2011, "L1 rotation
-    averaging using the Weiszfeld algorithm", Alg. 1), with a zero, not NaN, gradient."""
-    d = safe_norm(residuals(x, q))
-    return w * guarded(d > 0, lambda t: 1.0 / t, d, 0.0)
+def _geodesic_step(x, q, w):
+    return _step(x, residuals(x, q), w)
+
+
+def _weiszfeld_step(x, q, w):
+    r"""A Weiszfeld step: weights $w_i / d_i$ with $d_i = |v_i|$; a sample that the
+    estimate coincides with ($d_i = 0$) is left out of the step (Hartley, Aftab and
+    Trumpf 2011, "L1 rotation averaging using the Weiszfeld algorithm", Alg. 1), with a
+    zero, not NaN, gradient."""
+    v = residuals(x, q)
+    d = safe_norm(v)
+    return _step(x, v, w * guarded(d > 0, lambda t: 1.0 / t, d, 0.0))
 
 
 def _median(x, q, w, iterations):
-    return jax.lax.fori_loop(
-        0, iterations, lambda _, x: _weighted_step(x, q, _weiszfeld_weights(x, q, w)), x
-    )
+    return jax.lax.fori_loop(0, iterations, lambda _, x: _weiszfeld_step(x, q, w), x)
 
 
 def average_quats(q, w, method: str, iterations: int, loss: str = "cauchy", loss_scale=None):
@@ -75,7 +78,7 @@ def average_quats(q, w, method: str, iterations: int, loss: str = "cauchy", loss
     weights are zero, or where a sample is not finite."""
     x = quat_mean(q, weights=w)
     if method == "geodesic":
-        x = jax.lax.fori_loop(0, iterations, lambda _, x: _weighted_step(x, q, w), x)
+        x = jax.lax.fori_loop(0, iterations, lambda _, x: _geodesic_step(x, q, w), x)
     elif method == "median":
         x = _median(x, q, w, iterations)
     elif method == "robust":
@@ -89,8 +92,9 @@ def average_quats(q, w, method: str, iterations: int, loss: str = "cauchy", loss
             c = jnp.asarray(loss_scale, q.dtype)
 
         def irls(_, x):
-            r2 = jnp.sum(residuals(x, q) ** 2, axis=-1)
-            return _weighted_step(x, q, w * irls_weight(loss, r2 / (c * c)))
+            v = residuals(x, q)
+            r2 = jnp.sum(v * v, axis=-1)
+            return _step(x, v, w * irls_weight(loss, r2 / (c * c)))
 
         x = jax.lax.fori_loop(0, iterations, irls, x)
     ok = (
