@@ -188,8 +188,16 @@ def test_batches_vmap_float32_and_bad_values():
         assert np.all(np.isfinite(batched[:3])) and np.all(np.isnan(batched[3:])), m
 
 
-def test_structural_errors():
+def test_structural_errors_and_broadcast_weights():
     r = _rot(_cluster(4, 0.1, 0))
+    # (N,) weights broadcast over a (2, N) batch; a flattened batch is one problem.
+    two = np.stack([_cluster(4, 0.1, 0), _cluster(4, 0.5, 1)])
+    w = np.array([1.0, 2.0, 0.5, 1.0])
+    got = jaxrot.average_rotations(_rot(two), w).wxyz
+    assert got.shape == (2, 4)
+    assert_close(got[1], jaxrot.average_rotations(_rot(two[1]), w).wxyz, 1e-14)
+    flat = Rotation.from_quat(_rot(two).as_quat().reshape(-1, 4))
+    assert_close(jaxrot.average_rotations(flat).wxyz, _rot(two).mean().wxyz, 1e-14)
     with pytest.raises(ValueError, match="average_rotations.*empty"):
         jaxrot.average_rotations(r[:0])
     with pytest.raises(ValueError, match="average_rotations.*N >= 1"):

@@ -6,8 +6,7 @@ Every method starts from the chordal L2 mean (`quat_mean`, Markley et al. 2007) 
 iterative ones refine it on the right tangent, $x \leftarrow x \exp(\delta)$ with
 $\delta$ a weighted combination of the residuals $v_i = \log(x^{-1} r_i)$. The iterations
 are a fixed number of steps (a `fori_loop`), so derivatives are those of the unrolled
-steps (reverse mode through the loop): finite, and close to the implicit derivative at
-the fixed point once the iteration has converged.
+steps (reverse mode through the loop), not implicit derivatives at the fixed point.
 """
 
 from __future__ import annotations

@@ -25,8 +25,8 @@ def average_rotations(
 ) -> Rotation:
     r"""The weighted mean of rotations over the **last** axis of `rotations.shape`: a
     `Rotation` of shape `(N,)` gives one rotation, one of shape `(B, N)` gives `B`
-    (SciPy's `Rotation.mean` averages over all axes; here that is
-    `average_rotations(r.reshape(-1))` for a flat batch).
+    (SciPy's `Rotation.mean` averages over all axes; for that, flatten the batch first:
+    `Rotation.from_quat(r.as_quat().reshape(-1, 4))`).
 
     | `method` | minimises over $x$ | how |
     |---|---|---|
@@ -44,8 +44,8 @@ def average_rotations(
     `average_rotations(g * r) == g * average_rotations(r)`.
 
     Derivatives (with respect to the rotations' quaternions and the weights) are those of
-    the unrolled iteration: a fixed number of steps, finite everywhere, and equal to the
-    derivative of the mean itself once the iteration has converged.
+    the unrolled iteration, a fixed number of steps (not implicit derivatives at the
+    fixed point): finite, also where the median sits on samples.
 
     **Arguments:**
 
