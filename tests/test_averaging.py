@@ -142,22 +142,25 @@ def _grad_program(method, q0, w0, dirs):
 
 
 def test_gradients_match_finite_differences():
-    # Problem 0: six distinct samples; 1: the first three coincide (the median sits on
-    # them, d_i = 0 for three samples at once), where derivatives must stay finite.
+    # Problems 0-1: six distinct samples; 2-3: the first three coincide (the median sits
+    # on them, d_i = 0 for three samples at once); 4: all at the identity (d_i = 0 for
+    # all); 5: a cluster around a half-turn. Derivatives must be finite everywhere.
     q = _cluster(6, 0.3, 8)
     dup = np.concatenate([q[:1], q[:1], q[:1], q[3:]])
+    ident = np.tile([1.0, 0.0, 0.0, 0.0], (6, 1))
+    half = _cluster(6, 0.3, 12, center=np.array([np.pi, 0.0, 0.0]))
     rng = np.random.default_rng(10)
-    P = 4  # two directions per problem
-    q0 = jnp.asarray(np.stack([q, q, dup, dup]))
+    P = 6
+    q0 = jnp.asarray(np.stack([q, q, dup, dup, ident, half]))
     w0 = jnp.asarray(rng.uniform(0.5, 1.5, 6))
     dirs = (jnp.asarray(rng.normal(size=(P, 6, 3))), jnp.asarray(rng.normal(size=(P, 6))))
     # The chordal mean is quat_mean: test_gradients::test_quat_mean_gradients.
     iterative = METHODS[1:]
     prog = fast_jit(lambda: [_grad_program(m, q0, w0, dirs) for m in iterative])
-    for m, (rev, fwd, fd) in zip(iterative, prog(), strict=True):
+    for m, (rev, fwd, fd) in zip(iterative, jax.device_get(prog()), strict=True):
         assert np.all(np.isfinite(rev)) and np.all(np.isfinite(fwd)), m
         assert_close(rev, fwd, 1e-9, m)
-        assert_close(rev[:2], fd[:2], 1e-6, m)
+        assert_close(rev[[0, 1, 5]], fd[[0, 1, 5]], 1e-6, m)
 
 
 def test_batches_vmap_float32_and_bad_values():

@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .._numerics._safe import guarded, series_or_exact
+from .._numerics._safe import guarded, safe_sqrt, series_or_exact
 
 LOSSES = ("l2", "huber", "cauchy")
 # The 1-D 95%-efficiency constants (Huber 1981; Holland & Welsch 1977), in units of the
@@ -74,6 +74,8 @@ def _masked_median(x, mask):
 def default_loss_scale(loss: str, r2, w, floor):
     """k sigma with sigma = median_i |e_i| / 1.5382 over the points of positive weight (the
     per-axis noise for isotropic Gaussian residuals), at least `floor`."""
-    med = _masked_median(jnp.sqrt(r2), w > 0)
+    # safe_sqrt: all residuals 0 (average_rotations of coincident samples) gives a zero,
+    # not NaN, gradient; the same value.
+    med = _masked_median(safe_sqrt(r2), w > 0)
     c = _LOSS_SCALE_FACTOR[loss] * med / _CHI3_MEDIAN
     return jnp.where(jnp.isfinite(c) & (c > floor), c, floor)
