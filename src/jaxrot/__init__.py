@@ -31,6 +31,7 @@ from ._lie._so3 import (
     so3_right_jacobian,
     so3_right_jacobian_inv,
 )
+from ._manifold._averaging import average_rotations
 from ._objects._rigid_transform import RigidTransform
 from ._objects._rotation import Rotation
 from ._objects._slerp import Slerp
@@ -106,6 +107,7 @@ __all__ = [
     "FitResult",
     "FitStatus",
     "align_vectors",
+    "average_rotations",
     "RigidTransform",
     "Rotation",
     "RotationSpline",
