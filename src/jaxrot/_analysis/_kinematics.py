@@ -18,7 +18,6 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from .._numerics._arrays import stack
 from .._numerics._checks import (
     Flag,
     RealArrayLike,
@@ -32,7 +31,12 @@ from .._numerics._checks import (
 from .._numerics._safe import guarded
 from .._representations._axis_angle import rotvec_to_quat
 from .._representations._euler import euler_is_gimbal_locked, euler_to_matrix
-from .._representations._quaternion import quat_multiply, quat_normalize
+from .._representations._quaternion import (
+    quat_left_matrix,
+    quat_multiply,
+    quat_normalize,
+    quat_right_matrix,
+)
 from ._jacobian import _check_frame, _check_seq, _radians, _rate_matrix, gimbal_lock_margin
 
 # --------------------------------------------------------------------------------------
@@ -40,18 +44,16 @@ from ._jacobian import _check_frame, _check_seq, _radians, _rate_matrix, gimbal_
 # --------------------------------------------------------------------------------------
 
 
+def _pure(w):
+    """The pure quaternion [0, ω], shape `(..., 4)`."""
+    return jnp.concatenate([jnp.zeros_like(w[..., :1]), w], -1)
+
+
 def _omega_matrix(w, frame: str):
-    """Ω(ω) = T_[0,ω] (space) or the right-multiplication matrix of [0, ω] (body)."""
-    x, y, z = w[..., 0], w[..., 1], w[..., 2]
-    o = jnp.zeros_like(x)
-    s = 1.0 if frame == "space" else -1.0  # the sign of the cross-product block
-    rows = [
-        [o, -x, -y, -z],
-        [x, o, -s * z, s * y],
-        [y, s * z, o, -s * x],
-        [z, -s * y, s * x, o],
-    ]
-    return stack([stack(r, -1) for r in rows], -2)
+    """Ω(ω): the left-multiplication matrix T_p of p = [0, ω] (space) or the
+    right-multiplication matrix T̂_p (body)."""
+    p = _pure(w)
+    return quat_left_matrix(p) if frame == "space" else quat_right_matrix(p)
 
 
 def quat_kinematics_matrix(
@@ -118,7 +120,7 @@ def quat_derivative(
     omega, _ = _radians(fn, "omega", omega, (3,), degrees)
     q, omega = broadcast_batch(fn, ("q", "omega"), (q, omega), (1, 1))
     q, omega = common_float(q, omega)
-    p = jnp.concatenate([jnp.zeros_like(omega[..., :1]), 0.5 * omega], -1)
+    p = _pure(0.5 * omega)
     return quat_multiply(p, q) if frame == "space" else quat_multiply(q, p)
 
 
