@@ -241,6 +241,11 @@ def test_private_modules_have_docstrings():
 
 # The public submodule `jaxrot.manifold`: the same rules for its names.
 MANIFOLD = sorted(jaxrot.manifold.__all__)
+MANIFOLD_FUNCTIONS = [n for n in MANIFOLD if inspect.isfunction(getattr(jaxrot.manifold, n))]
+MANIFOLD_CLASSES = [n for n in MANIFOLD if inspect.isclass(getattr(jaxrot.manifold, n))]
+# `least_squares(residual_fn, x0, args=None, ...)`: `args` is data passed to the function,
+# an argument (positional), as in `optimistix.least_squares(fn, solver, y0, args=None)`.
+MANIFOLD_POSITIONAL = {("least_squares", "args")}
 
 
 def test_manifold_exports():
@@ -251,15 +256,26 @@ def test_manifold_exports():
     unlisted = [n for n in vars(m) if not n.startswith("_") and n not in MANIFOLD]
     assert not unlisted, f"public names of jaxrot.manifold missing from __all__: {unlisted}"
     page = (DOCS / "manifold.md").read_text()
+    assert sorted(MANIFOLD_FUNCTIONS + MANIFOLD_CLASSES) == MANIFOLD
     for n in MANIFOLD:
         fn = getattr(m, n)
-        assert inspect.isfunction(fn), n
         assert fn.__module__.startswith("jaxrot._manifold."), f"{n} is defined in {fn.__module__}"
-        assert inspect.unwrap(fn) is not fn, f"manifold.{n} is not wrapped by the import hook"
+        if n in MANIFOLD_FUNCTIONS:
+            assert inspect.unwrap(fn) is not fn, f"manifold.{n} is not wrapped by the import hook"
         assert re.search(rf"^::: jaxrot\.manifold\.{n}$", page, flags=re.M), f"{n} undocumented"
 
 
-@pytest.mark.parametrize("name", MANIFOLD)
+@pytest.mark.parametrize("name", MANIFOLD_CLASSES)
+def test_manifold_class_docstring(name):
+    cls = getattr(jaxrot.manifold, name)
+    doc = inspect.getdoc(cls)
+    assert doc and doc.split("\n\n")[0].rstrip().endswith("."), f"{name}: no summary sentence"
+    for field in getattr(cls, "__dataclass_fields__", {}):
+        if not field.startswith("_"):
+            assert f"`{field}`" in doc, f"{name}: field `{field}` is not documented"
+
+
+@pytest.mark.parametrize("name", MANIFOLD_FUNCTIONS)
 def test_manifold_function_docstring_and_options(name):
     fn = getattr(jaxrot.manifold, name)
     doc = inspect.getdoc(fn)
@@ -273,6 +289,6 @@ def test_manifold_function_docstring_and_options(name):
         assert p.annotation is not p.empty, f"manifold.{name}: `{p.name}` has no annotation"
         assert f"`{p.name}`" in doc.split("**Returns:**")[0], f"manifold.{name}: `{p.name}`"
         assert p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD), f"{name}(*{p.name})"
-        if p.default is not p.empty:
+        if p.default is not p.empty and (name, p.name) not in MANIFOLD_POSITIONAL:
             assert p.kind == p.KEYWORD_ONLY, f"manifold.{name}: option `{p.name}`"
     assert sig.return_annotation is not sig.empty, f"manifold.{name}: no return annotation"

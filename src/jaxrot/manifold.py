@@ -2,6 +2,7 @@
 `RigidTransform` leaves (right perturbation, `x (+) d = x exp(d)`); see docs/manifold.md.
 Re-exports only."""
 
+from ._manifold._least_squares import LeastSquaresResult, least_squares
 from ._manifold._tangent import (
     apply_updates,
     grad,
@@ -13,8 +14,10 @@ from ._manifold._tangent import (
 )
 
 __all__ = [
+    "LeastSquaresResult",
     "apply_updates",
     "grad",
+    "least_squares",
     "retract",
     "rminus",
     "rplus",

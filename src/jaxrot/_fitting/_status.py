@@ -8,7 +8,9 @@ from jaxtyping import Array, Bool, Float, Int
 
 
 class FitStatus(eqx.Enumeration):
-    r"""How a `fit_rotation` solve ended: an `equinox.Enumeration`, as `optimistix.RESULTS`.
+    r"""How a `fit_rotation` solve ended: an `equinox.Enumeration`, as `optimistix.RESULTS`
+    (also the status of [`jaxrot.manifold.least_squares`][], which never gives
+    `nonfinite_input` or `tolerance_not_met`).
 
     `FitResult.status` is one of its items (batched like the other fields); compare it
     with `==` (`fit.status == FitStatus.successful` is a boolean array of the batch
