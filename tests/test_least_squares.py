@@ -217,7 +217,7 @@ def test_other_solvers_and_the_recentring_limit():
         return jax.vmap(one)(starts, dst)
 
     out = program(starts, dst)
-    ref = np.asarray(jaxrot.kabsch(src, dst))
+    ref = np.stack([SpRotation.align_vectors(d, src)[0].as_matrix() for d in dst])
     res, mats = out["gauss_newton"]
     assert np.all(np.asarray(res.converged)), res.status._value
     assert_close(mats, ref, 1e-9, "Gauss-Newton")

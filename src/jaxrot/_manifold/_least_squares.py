@@ -323,7 +323,10 @@ def least_squares(
     part of $\delta^\star$ is larger than $\pi/2$ (there the right Jacobian of exp is
     within 10 % of the identity, so the solver's step test in the chart is one on the
     group), at most `max_charts` times (a bounded `lax.while_loop`). A start near the
-    solution takes one chart; one 170 degrees away two.
+    solution takes one chart; one 170 degrees away two. A successful solve ends with one
+    Gauss-Newton step $\delta = -J^+ r$ at the estimate: the solvers accept steps by
+    comparing costs, which locate the minimum only to about $\sqrt{\varepsilon}$
+    relative, and $J^T r$ locates it to rounding.
 
     The default solver is Levenberg-Marquardt, `optimistix.LevenbergMarquardt(rtol,
     atol)` with a dense QR linear solver; any optimistix least-squares solver (or
@@ -331,7 +334,12 @@ def least_squares(
     Nothing raises at run time (optimistix's `throw=False`): failures are in `status`
     (per problem under `jax.vmap`), so it is safe under `jit` and `vmap`. The solve is
     compiled once per `residual_fn`, solver, options and shapes (`eqx.filter_jit`):
-    repeated eager calls with the same function do not recompile.
+    repeated eager calls with the same function do not recompile. Residuals that are
+    not finite at the estimate give `FitStatus.nonfinite`. float32 input is solved in
+    float64 when `jax_enable_x64` is on (optimistix 0.1.0's trust-region searches mix
+    dtypes otherwise), half precision in float32; the result has the input's dtypes.
+    Reverse-mode derivatives through the solve are not available (the re-centring is a
+    `lax.while_loop`); `fit_rotation` is the differentiable point fitter.
 
     With `covariance=True` the result carries the covariance of the tangent at the
     estimate, the Gauss-Newton $(J^T J)^{-1}$, $J = \partial r(x^\star \oplus \delta) /
