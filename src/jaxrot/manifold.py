@@ -1,6 +1,6 @@
 """`jaxrot.manifold`: tangent-space calculus over pytrees that hold `Rotation` and
-`RigidTransform` leaves (right perturbation, `x (+) d = x exp(d)`); see docs/manifold.md.
-Re-exports only."""
+`RigidTransform` leaves (right perturbation, `x (+) d = x exp(d)`), and least squares on
+them; see docs/manifold.md. Re-exports only."""
 
 from ._manifold._least_squares import LeastSquaresResult, least_squares
 from ._manifold._tangent import (
