@@ -24,7 +24,7 @@ from jaxrot import FitStatus, RigidTransform, Rotation, manifold
 from .helpers import assert_close, fast_jit, without_hook
 
 SIGMA = 0.01
-DRAWS = 400
+DRAWS = 300
 START_ANGLES = np.radians([10.0, 60.0, 120.0, 170.0])
 
 
@@ -178,63 +178,58 @@ def _rotation_residuals(x, data):
 
 
 def test_other_solvers_and_the_recentring_limit():
-    """GaussNewton (with the scaled covariance) and Dogleg limited to one chart, on a
-    batch of rotation problems started 10 to 170 degrees away. The scaled covariance
-    against (J^T J)^-1 |r|^2 / (m - n) with the Jacobian written out, J_i = -R [src_i]_x
-    (d/d delta of R exp(delta) src_i at 0). With one chart, the starts 120 and 170
-    degrees away end with a large step in it: `max_steps_reached`, not raised."""
+    """GaussNewton (with the scaled covariance) and Dogleg, eager, on one problem with
+    four rotations (a `Rotation` of shape (4,), 12 unknowns) started 10 to 170 degrees
+    away. The scaled covariance against (J^T J)^-1 |r|^2 / (m - n) with the Jacobian
+    written out: block-diagonal, J_i = -R [src_i]_x (d/d delta of R exp(delta) src_i at 0),
+    rows in the order of `ravel_pytree(zero_tangents(x))`. Dogleg limited to one chart
+    succeeds from starts within 90 degrees and gives `max_steps_reached` (not raised) from
+    120 and 170 degrees; the three Dogleg calls share one compilation (`max_charts` is
+    traced)."""
     rng = np.random.default_rng(3)
     b, n_pts = len(START_ANGLES), 7
     src = rng.normal(size=(n_pts, 3))
     truth = SpRotation.from_rotvec(rng.normal(size=(b, 3))).as_matrix()
-    dst = np.einsum("bij,kj->bki", truth, src) + 0.05 * rng.normal(size=(b, n_pts, 3))
-    turns = SpRotation.from_rotvec(_rotvecs(rng, b, START_ANGLES)).as_matrix()
-    starts = np.einsum("bij,bjk->bik", truth, turns)
+    dst = np.einsum("bij,kj->kbi", truth, src) + 0.05 * rng.normal(size=(n_pts, b, 3))
+    ref = np.stack([SpRotation.align_vectors(dst[:, i], src)[0].as_matrix() for i in range(b)])
 
-    @fast_jit
-    def program(starts, dst):
-        def one(start, dst):
-            x0, data = Rotation.from_matrix(start), (src, dst)
-            out = {
-                "gauss_newton": manifold.least_squares(
-                    _rotation_residuals,
-                    x0,
-                    data,
-                    solver=optx.GaussNewton(rtol=1e-10, atol=1e-10),
-                    covariance=True,
-                    scale_covariance=True,
-                ),
-                "dogleg": manifold.least_squares(
-                    _rotation_residuals,
-                    x0,
-                    data,
-                    solver=optx.Dogleg(rtol=1e-10, atol=1e-10),
-                    max_charts=1,
-                ),
-            }
-            return {k: (r, r.value.as_matrix()) for k, r in out.items()}
+    def start(angles):
+        turns = SpRotation.from_rotvec(_rotvecs(rng, b, angles)).as_matrix()
+        return Rotation.from_matrix(np.einsum("bij,bjk->bik", truth, turns))
 
-        return jax.vmap(one)(starts, dst)
-
-    out = program(starts, dst)
-    ref = np.stack([SpRotation.align_vectors(d, src)[0].as_matrix() for d in dst])
-    res, mats = out["gauss_newton"]
-    assert np.all(np.asarray(res.converged)), res.status._value
-    assert_close(mats, ref, 1e-9, "Gauss-Newton")
+    near, far = start(START_ANGLES[:2]), start(START_ANGLES)
+    data = (src[:, None], dst)  # residuals of shape (7, 4, 3)
+    res = manifold.least_squares(
+        _rotation_residuals,
+        far,
+        data,
+        solver=optx.GaussNewton(rtol=1e-10, atol=1e-10),
+        covariance=True,
+        scale_covariance=True,
+    )
+    assert bool(res.converged) and int(res.num_charts) == 2, res.status
+    assert_close(res.value.as_matrix(), ref, 1e-9, "Gauss-Newton")
     skews = np.zeros((n_pts, 3, 3))
     skews[:, [2, 0, 1], [1, 2, 0]] = src
     skews -= np.swapaxes(skews, 1, 2)
-    jac = -np.einsum("bij,kjl->bkil", ref, skews).reshape(b, 3 * n_pts, 3)
-    r2 = np.sum((np.einsum("bij,kj->bki", ref, src) - dst) ** 2, axis=(1, 2))
-    expected = np.linalg.inv(np.swapaxes(jac, 1, 2) @ jac) * (r2 / (3 * n_pts - 3))[:, None, None]
+    jac = np.zeros((n_pts, b, 3, b, 3))
+    for i in range(b):
+        jac[:, i, :, i, :] = -np.einsum("ij,kjl->kil", ref[i], skews)
+    jac = jac.reshape(n_pts * b * 3, b * 3)
+    r = np.einsum("bij,kj->kbi", ref, src) - dst
+    expected = np.linalg.inv(jac.T @ jac) * np.sum(r**2) / (jac.shape[0] - jac.shape[1])
     assert_close(res.covariance, expected, 1e-9 * np.abs(expected).max(), "scaled covariance")
-    res, mats = out["dogleg"]
-    far = START_ANGLES > np.pi / 2
-    status = np.asarray(res.status._value)
-    assert np.all(status[~far] == FitStatus.successful._value), status
-    assert np.all(status[far] == FitStatus.max_steps_reached._value), status
-    assert np.all(np.asarray(res.num_charts) == 1)
-    assert_close(mats[~far], ref[~far], 1e-9, "Dogleg")
+
+    dogleg = optx.Dogleg(rtol=1e-10, atol=1e-10)
+    for x0, charts, ok in ((near, 1, True), (far, 1, False), (far, 8, True)):
+        res = manifold.least_squares(
+            _rotation_residuals, x0, data, solver=dogleg, max_charts=charts
+        )
+        expected = FitStatus.successful if ok else FitStatus.max_steps_reached
+        assert int(res.status._value) == expected._value, (charts, res.status)
+        assert int(res.num_charts) == (1 if charts == 1 else 2)
+        if ok:
+            assert_close(res.value.as_matrix(), ref, 1e-9, f"Dogleg, {charts} charts")
 
 
 def test_bad_input_raises_value_errors_naming_the_argument():

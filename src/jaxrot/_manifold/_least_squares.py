@@ -237,7 +237,8 @@ def _covariance(s, vt, r, *, scale):
 @eqx.filter_jit
 def _least_squares_jit(residual_fn, x0, args, solver, *, max_steps, max_charts, covariance, scale):
     """Everything after the checks, compiled once per function, solver, options and
-    shapes (`residual_fn` and the solver's non-array fields are static)."""
+    shapes (`residual_fn` and the solver's non-array fields are static, `max_charts` is
+    traced)."""
     import optimistix as optx
     from jax.flatten_util import ravel_pytree
 
@@ -333,11 +334,12 @@ def least_squares(
     minimiser) instance is accepted (`optimistix.GaussNewton`, `optimistix.Dogleg`, ...).
     Nothing raises at run time (optimistix's `throw=False`): failures are in `status`
     (per problem under `jax.vmap`), so it is safe under `jit` and `vmap`. The solve is
-    compiled once per `residual_fn`, solver, options and shapes (`eqx.filter_jit`):
-    repeated eager calls with the same function do not recompile. Residuals that are
-    not finite at the estimate give `FitStatus.nonfinite`. float32 input is solved in
-    float64 when `jax_enable_x64` is on (optimistix 0.1.0's trust-region searches mix
-    dtypes otherwise), half precision in float32; the result has the input's dtypes.
+    compiled once per `residual_fn`, solver, options (but `max_charts`) and shapes
+    (`eqx.filter_jit`): repeated eager calls with the same function do not recompile.
+    Residuals that are not finite at the estimate give `FitStatus.nonfinite`. float32
+    input is solved in float64 when `jax_enable_x64` is on (optimistix 0.1.0's
+    trust-region searches mix dtypes otherwise), half precision in float32; the result
+    has the input's dtypes.
     Reverse-mode derivatives through the solve are not available (the re-centring is a
     `lax.while_loop`); `fit_rotation` is the differentiable point fitter.
 
@@ -402,7 +404,8 @@ def least_squares(
         args,
         solver,
         max_steps=_check_count("max_steps", max_steps),
-        max_charts=_check_count("max_charts", max_charts),
+        # an array: traced, so another max_charts does not recompile
+        max_charts=jnp.asarray(_check_count("max_charts", max_charts), jnp.int32),
         covariance=check_flag(_FN, "covariance", covariance),
         scale=check_flag(_FN, "scale_covariance", scale_covariance),
     )
