@@ -285,6 +285,7 @@ def _least_squares_jit(residual_fn, x0, args, solver, *, max_steps, max_charts, 
     # the residuals there to first order: the error, O(|step|^2), is below rounding
     x, r = _rplus_tree(_FN, "delta", x, unravel(step)), r + jac @ step
 
+    # The covariance is that of J before the step: J moves by O(|step|), below rounding.
     cost = 0.5 * (r @ r)
     status = FitStatus.where(jnp.isfinite(cost), status, FitStatus.nonfinite)
     return LeastSquaresResult(
