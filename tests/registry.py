@@ -114,7 +114,8 @@ class Arg:
 
     - `name`: the parameter's name (as in the signature).
     - `kind`: a key of `KINDS` (arrays), or "key", "scipy", "jaxlie",
-      "rotations" (a `Rotation` of shape (5,)) (objects).
+      "rotations" (a `Rotation` of shape (5,)), "edges" (a graph's `(E, 2)` node
+      indices), "relative" (a `Rotation` per edge) (objects).
     - `batch`: takes leading batch axes and broadcasts them against the other batched
       arguments.
     - `diff`: differentiable (the gradient tests' inputs).
@@ -273,6 +274,28 @@ ENTRIES = [
         note="takes a Rotation; batches, weights, gradients, bad values: test_averaging",
     ),
     Entry(
+        "synchronize_rotations",
+        (
+            _a("edges", "edges", batch=False, diff=False),
+            _a("relative", "relative", batch=False, diff=False),
+        ),
+        ((4, 4),),
+        options={"num_nodes": 4, "iterations": 2},
+        batch=False,
+        note="takes a graph; jit, vmap, gradients, bad values: test_synchronization",
+    ),
+    Entry(
+        "synchronization_residuals",
+        (
+            _a("edges", "edges", batch=False, diff=False),
+            _a("relative", "relative", batch=False, diff=False),
+            _a("rotations", "rotations", batch=False, diff=False),
+        ),
+        ((5,),),
+        batch=False,
+        note="takes a graph: test_synchronization",
+    ),
+    Entry(
         "quat_identity",
         (),
         (F4,),
@@ -428,6 +451,9 @@ def example(entry: Entry | str, shape=(), seed=0):
     return tuple(out)
 
 
+EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (0, 2))
+
+
 def _object(kind, seed):
     if kind == "key":
         import jax
@@ -435,6 +461,12 @@ def _object(kind, seed):
         return jax.random.key(seed)
     if kind == "rotations":
         return jaxrot.Rotation.from_quat(sample("quats", (), seed), scalar_first=True)
+    if kind == "edges":  # a 4-cycle and a chord; a tuple, as int indices stay ints
+        return EDGES
+    if kind == "relative":  # R_j R_i^{-1} of 4 rotations on EDGES (no noise)
+        r = jaxrot.Rotation.from_quat(sample("quats", (), 7)[:4], scalar_first=True)
+        i, j = np.array(EDGES).T
+        return r[j] * r[i].inv()
     q = sample("quat", (), seed)
     if kind == "scipy":
         from scipy.spatial.transform import Rotation

@@ -30,7 +30,7 @@ POSITIONAL_OPTIONS = {"seq", "u", "shape"}
 # `Rotation.mean(weights=None)`, kept by `average_rotations(rotations, weights=None)`.
 SCIPY_POSITIONAL = {("align_vectors", "weights"), ("average_rotations", "weights")}
 # Required parameters that are not arrays (so need no jaxtyping annotation).
-NON_ARRAY_PARAMETERS = {"key", "rotation", "rotations", "so3"}
+NON_ARRAY_PARAMETERS = {"key", "num_nodes", "relative", "rotation", "rotations", "so3"}
 JAXTYPING = re.compile(r"\b(Float|Shaped|Bool|Int|Integer|UInt|Real|Num|Inexact|Complex|Key)\[")
 IDENTITY = re.compile(r"=|≅|≤|≥|\\cong|\\le|\\ge|\\in")
 SHAPES = re.compile(r"\(\.\.\.|shape")

@@ -35,6 +35,7 @@ SECTIONS = {
     "jaxrot._objects._rotation": "Rotation objects",
     "jaxrot._objects._rigid_transform": "Rigid transforms",
     "jaxrot._manifold._averaging": "Rotation averaging",
+    "jaxrot._manifold._synchronization": "Rotation synchronisation",
     "jaxrot._tools._detective": "Convention detective",
     "jaxrot._tools._interop": "Interop (SciPy, jaxlie)",
 }

@@ -32,6 +32,7 @@ from ._lie._so3 import (
     so3_right_jacobian_inv,
 )
 from ._manifold._averaging import average_rotations
+from ._manifold._synchronization import synchronization_residuals, synchronize_rotations
 from ._objects._rigid_transform import RigidTransform
 from ._objects._rotation import Rotation
 from ._objects._slerp import Slerp
@@ -190,6 +191,8 @@ __all__ = [
     "so2_from_complex",
     "so2_matrix",
     "so2_reflection",
+    "synchronization_residuals",
+    "synchronize_rotations",
     "so2_to_complex",
     "so3_left_jacobian",
     "so3_left_jacobian_inv",
