@@ -14,5 +14,6 @@ Files: `_inputs` (checks, broadcasting, validity), `_scaling` (powers of two),
 rotation), `_align` (`align_vectors`, the shortest arc), `_degeneracy`
 (`fit_is_degenerate`), `_closed_form` (`kabsch`, `horn`, `umeyama`), `_losses` (robust
 losses, IRLS weights, default loss scale), `_status` (`FitStatus`, `FitResult`),
-`_linear_solve` (the dense QR lineax solver), `_solve` (`fit_rotation`).
+`_linear_solve` (the dense QR lineax solver), `_solve` (`fit_rotation`), `_averaging`
+(rotation means), `_synchronization` (rotations on a graph from relative ones).
 """
