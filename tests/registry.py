@@ -115,7 +115,8 @@ class Arg:
     - `name`: the parameter's name (as in the signature).
     - `kind`: a key of `KINDS` (arrays), or "key", "scipy", "jaxlie",
       "rotations" (a `Rotation` of shape (5,)), "edges" (a graph's `(E, 2)` node
-      indices), "relative" (a `Rotation` per edge) (objects).
+      indices), "relative" (a `Rotation` per edge), "relative_poses" (a `RigidTransform` per
+      edge) (objects).
     - `batch`: takes leading batch axes and broadcasts them against the other batched
       arguments.
     - `diff`: differentiable (the gradient tests' inputs).
@@ -283,6 +284,17 @@ ENTRIES = [
         options={"num_nodes": 4, "iterations": 2},
         batch=False,
         note="takes a graph; jit, vmap, gradients, bad values: test_synchronization",
+    ),
+    Entry(
+        "synchronize_poses",
+        (
+            _a("edges", "edges", batch=False, diff=False),
+            _a("relative", "relative_poses", batch=False, diff=False),
+        ),
+        ((4, 4), (4, 3)),
+        options={"num_nodes": 4, "iterations": 2},
+        batch=False,
+        note="takes a graph: test_synchronization",
     ),
     Entry(
         "synchronization_residuals",
@@ -467,6 +479,11 @@ def _object(kind, seed):
         r = jaxrot.Rotation.from_quat(sample("quats", (), 7)[:4], scalar_first=True)
         i, j = np.array(EDGES).T
         return r[j] * r[i].inv()
+    if kind == "relative_poses":  # T_j T_i^{-1} of 4 poses on EDGES (no noise)
+        r = jaxrot.Rotation.from_quat(sample("quats", (), 7)[:4], scalar_first=True)
+        t = jaxrot.RigidTransform.from_components(sample("omegas", (), 8)[:4], r)
+        i, j = np.array(EDGES).T
+        return t[j] * t[i].inv()
     q = sample("quat", (), seed)
     if kind == "scipy":
         from scipy.spatial.transform import Rotation

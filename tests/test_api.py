@@ -187,7 +187,7 @@ def test_annotations_accept_documented_inputs():
 
 
 # Returns that are not arrays: result classes and other libraries' objects.
-RETURN_CLASSES = {"EulerIdentification", "Rotation", "jaxlie.SO3", "FitResult"}
+RETURN_CLASSES = {"EulerIdentification", "Rotation", "RigidTransform", "jaxlie.SO3", "FitResult"}
 
 
 def test_import_hook_is_active():

@@ -32,7 +32,11 @@ from ._lie._so3 import (
     so3_right_jacobian_inv,
 )
 from ._manifold._averaging import average_rotations
-from ._manifold._synchronization import synchronization_residuals, synchronize_rotations
+from ._manifold._synchronization import (
+    synchronization_residuals,
+    synchronize_poses,
+    synchronize_rotations,
+)
 from ._objects._rigid_transform import RigidTransform
 from ._objects._rotation import Rotation
 from ._objects._slerp import Slerp
@@ -192,6 +196,7 @@ __all__ = [
     "so2_matrix",
     "so2_reflection",
     "synchronization_residuals",
+    "synchronize_poses",
     "synchronize_rotations",
     "so2_to_complex",
     "so3_left_jacobian",

@@ -328,12 +328,49 @@ def synchronize(edges, q_rel, w, n: int, init: str, iterations: int, loss: str, 
 
     q, cg_steps = jax.lax.fori_loop(0, iterations, body, (q0, jnp.array(0, jnp.int32)))
     q = _canonical(q)
+    # The weights of the last step's cost at the result: near 0 on the outlier edges.
+    r2 = jnp.sum(edge_residuals(q, q_rel, src, dst) ** 2, axis=-1)
+    if loss == "l2":
+        edge_weights = w
+    else:
+        c = default_loss_scale(loss, r2, w, LOSS_SCALE_FLOOR) if loss_scale is None else loss_scale
+        edge_weights = w * irls_weight(loss, r2 / (c * c))
     q = jnp.where(ok & nodes[:, None], q, jnp.nan)
     info = {
         "initial": jnp.where(ok & nodes[:, None], _canonical(q0), jnp.nan),
         "init_steps": init_steps,
         "cg_steps": cg_steps,
         "connected": nodes,
+        "edge_weights": edge_weights,
         "valid": ok,
     }
     return q, info
+
+
+def synchronize_translations(q_abs, t_rel, w, edges, n: int):
+    r"""Translations `(N, 3)` with $t_0 = 0$ given the absolute rotations `q_abs` `(N, 4)`
+    (node 0 the identity; NaN at nodes off node 0's component), from relative poses
+    $T_{ij} = T_j T_i^{-1}$, whose translations are $t_{ij} = t_j - R_j R_i^T t_i$:
+    $\min \sum_e w_e |t_j - R_j R_i^T t_i - t_{ij}|^2$, linear least squares. With
+    $u_i = R_i^T t_i$ the residual is $R_j (u_j - u_i - R_j^T t_{ij})$, so the normal
+    equations are the weighted graph Laplacian of the rotation step (the rotations
+    first, then the translations: Govindu 2001, "Combining two-view constraints for
+    motion estimation"). NaN where `q_abs` or a translation is not finite."""
+    src, dst = jnp.clip(edges[:, 0], 0, n - 1), jnp.clip(edges[:, 1], 0, n - 1)
+    nodes = jnp.all(jnp.isfinite(q_abs), axis=-1)
+    ok = jnp.all(jnp.isfinite(t_rel)) & nodes[0]
+    q = jnp.where(nodes[:, None], q_abs, jnp.zeros_like(q_abs).at[:, 0].set(1.0))
+    t_rel = jnp.where(ok, t_rel, 0.0)
+    w = jnp.where(nodes[src] & nodes[dst], w, 0.0)
+    # d_e = R_j^T t_ij: the conjugate rotation applied by the matrix of q_j.
+    d = jnp.einsum("eba,eb->ea", _matrices(q[dst]), t_rel)
+    free = nodes.at[0].set(False)
+    u = jnp.zeros((n, 3), d.dtype)
+    # Two solves: the second on the residual of the first (iterative refinement) takes
+    # the conjugate gradients' relative 1e-6 to 1e-12.
+    for _ in range(2):
+        flow = w[:, None] * (d + u[src] - u[dst])
+        g = _sum_at(flow, src, n) - _sum_at(flow, dst, n)
+        u = u + _laplacian_solve(w, src, dst, n, free, g)[0]
+    t = jnp.einsum("nab,nb->na", _matrices(q), u)
+    return jnp.where(ok & nodes[:, None], t, jnp.nan)

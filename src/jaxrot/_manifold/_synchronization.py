@@ -10,9 +10,16 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._fitting._losses import LOSSES
-from .._fitting._synchronization import DEFAULT_ITERATIONS, INITS, edge_residuals, synchronize
+from .._fitting._synchronization import (
+    DEFAULT_ITERATIONS,
+    INITS,
+    edge_residuals,
+    synchronize,
+    synchronize_translations,
+)
 from .._numerics._checks import RealArrayLike, _fmt_shape, common_float, float_input
 from .._numerics._safe import safe_norm
+from .._objects._rigid_transform import RigidTransform
 from .._objects._rotation import Rotation
 
 _FN = "synchronize_rotations"
@@ -40,6 +47,46 @@ def _relative(fn: str, name: str, rotations, n_edges: int):
             f"edge, got {_fmt_shape(tuple(rotations.shape))}"
         )
     return rotations.wxyz
+
+
+def _problem(fn, edges, q, num_nodes, weights, init, iterations, loss, loss_scale):
+    """The checked arrays and options of a synchronisation problem."""
+    e = edges
+    if not isinstance(num_nodes, numbers.Integral) or isinstance(num_nodes, bool):
+        raise ValueError(f"{fn}: argument `num_nodes` must be a Python int, got {num_nodes!r}")
+    num_nodes = int(num_nodes)
+    if num_nodes < 1:
+        raise ValueError(f"{fn}: argument `num_nodes` must be >= 1, got {num_nodes}")
+    if init not in INITS:
+        raise ValueError(f"{fn}: argument `init` must be one of {INITS}, got {init!r}")
+    if loss not in LOSSES:
+        raise ValueError(f"{fn}: argument `loss` must be one of {LOSSES}, got {loss!r}")
+    if iterations is None:
+        iterations = DEFAULT_ITERATIONS
+    if not isinstance(iterations, int) or isinstance(iterations, bool) or iterations < 0:
+        raise ValueError(
+            f"{fn}: argument `iterations` must be a non-negative int, got {iterations!r}"
+        )
+    n_edges = e.shape[0]
+    if weights is None:
+        w = jnp.ones((n_edges,), q.dtype)
+    else:
+        w = float_input(fn, "weights", weights)
+        try:
+            full = np.broadcast_shapes(tuple(w.shape), (n_edges,))
+        except ValueError:
+            full = None
+        if full != (n_edges,):
+            raise ValueError(
+                f"{fn}: argument `weights` must have shape (E,) = ({n_edges},), got "
+                f"{_fmt_shape(tuple(w.shape))}"
+            )
+        q, w = common_float(q, w)
+        w = jnp.broadcast_to(w, (n_edges,))
+    c = None if loss_scale is None else float_input(fn, "loss_scale", loss_scale).astype(q.dtype)
+    if c is not None and c.shape != ():
+        raise ValueError(f"{fn}: argument `loss_scale` must be a scalar, got {_fmt_shape(c.shape)}")
+    return e, q, w, num_nodes, iterations, c
 
 
 def synchronize_rotations(
@@ -112,42 +159,8 @@ def synchronize_rotations(
     """
     e = _edges(_FN, edges)
     q = _relative(_FN, "relative", relative, e.shape[0])
-    if not isinstance(num_nodes, numbers.Integral) or isinstance(num_nodes, bool):
-        raise ValueError(f"{_FN}: argument `num_nodes` must be a Python int, got {num_nodes!r}")
-    num_nodes = int(num_nodes)
-    if num_nodes < 1:
-        raise ValueError(f"{_FN}: argument `num_nodes` must be >= 1, got {num_nodes}")
-    if init not in INITS:
-        raise ValueError(f"{_FN}: argument `init` must be one of {INITS}, got {init!r}")
-    if loss not in LOSSES:
-        raise ValueError(f"{_FN}: argument `loss` must be one of {LOSSES}, got {loss!r}")
-    if iterations is None:
-        iterations = DEFAULT_ITERATIONS
-    if not isinstance(iterations, int) or isinstance(iterations, bool) or iterations < 0:
-        raise ValueError(
-            f"{_FN}: argument `iterations` must be a non-negative int, got {iterations!r}"
-        )
-    n_edges = e.shape[0]
-    if weights is None:
-        w = jnp.ones((n_edges,), q.dtype)
-    else:
-        w = float_input(_FN, "weights", weights)
-        try:
-            full = np.broadcast_shapes(tuple(w.shape), (n_edges,))
-        except ValueError:
-            full = None
-        if full != (n_edges,):
-            raise ValueError(
-                f"{_FN}: argument `weights` must have shape (E,) = ({n_edges},), got "
-                f"{_fmt_shape(tuple(w.shape))}"
-            )
-        q, w = common_float(q, w)
-        w = jnp.broadcast_to(w, (n_edges,))
-    c = None if loss_scale is None else float_input(_FN, "loss_scale", loss_scale).astype(q.dtype)
-    if c is not None and c.shape != ():
-        raise ValueError(
-            f"{_FN}: argument `loss_scale` must be a scalar, got {_fmt_shape(c.shape)}"
-        )
+    args = _problem(_FN, e, q, num_nodes, weights, init, iterations, loss, loss_scale)
+    e, q, w, num_nodes, iterations, c = args
     out, _ = synchronize(e, q, w, num_nodes, init, iterations, loss, c)
     return Rotation._new(out)
 
@@ -188,3 +201,67 @@ def synchronization_residuals(
     e = jnp.clip(e, 0, n - 1)
     r = safe_norm(edge_residuals(q_abs, q_rel, e[:, 0], e[:, 1]))
     return jnp.where(inside, r, jnp.nan)
+
+
+def synchronize_poses(
+    edges: RealArrayLike,
+    relative: RigidTransform,
+    num_nodes: int,
+    *,
+    weights: RealArrayLike | None = None,
+    init: str = "spectral",
+    iterations: int | None = None,
+    loss: str = "cauchy",
+    loss_scale: float | None = None,
+) -> RigidTransform:
+    r"""Absolute poses $T_0, \dots, T_{N-1}$ from relative ones on the edges of a graph:
+    the rotations as [`jaxrot.synchronize_rotations`][], then the translations by linear
+    least squares.
+
+    Edge $e = (i, j)$ measures $T_{ij} \approx T_j T_i^{-1}$, in `RigidTransform`s
+    `relative[e] ≅ absolute[j] * absolute[i].inv()`: rotation $R_{ij} = R_j R_i^{-1}$ and
+    translation $t_{ij} = t_j - R_{ij} t_i$. The gauge is fixed by $T_0 = I$. The
+    rotations are those of `synchronize_rotations` on `relative.rotation` with the same
+    options; given them, the translations minimise
+    $$\sum_e w'_e\, |t_j - R_j R_i^{-1} t_i - t_{ij}|^2, \qquad t_0 = 0,$$
+    with $w'_e = w_e \rho'(r_e)/r_e$ the robust weights of the rotation step at its
+    result ($w_e$ for `loss="l2"`): an edge whose rotation is an outlier counts little
+    for the translations too. With $u_i = R_i^{-1} t_i$ this is a weighted graph
+    Laplacian (solved by conjugate gradients, as the rotation steps; Govindu 2001).
+
+    The bad-value rule is `synchronize_rotations`'s, and a non-finite translation gives
+    NaN at every node; derivatives are its too, the translation solve differentiated
+    implicitly.
+
+    **Arguments:**
+
+    - `edges`: integer node indices, shape `(E, 2)`, rows `(i, j)`.
+    - `relative`: a `RigidTransform` of shape `(E,)`, $T_{ij} \approx T_j T_i^{-1}$.
+    - `num_nodes`: the number of nodes $N \ge 1$ (a Python int).
+    - `weights`: non-negative edge weights, shape `(E,)`; default all 1.
+    - `init`, `iterations`, `loss`, `loss_scale`: the rotation step's, as in
+      `synchronize_rotations`.
+
+    **Returns:**
+
+    A `RigidTransform` of shape `(num_nodes,)`, the estimate of $T_i T_0^{-1}$.
+    """
+    fn = "synchronize_poses"
+    e = _edges(fn, edges)
+    if not isinstance(relative, RigidTransform):
+        raise ValueError(
+            f"{fn}: argument `relative` must be a jaxrot.RigidTransform, got "
+            f"{type(relative).__name__}"
+        )
+    if tuple(relative.shape) != (e.shape[0],):
+        raise ValueError(
+            f"{fn}: argument `relative` must have shape (E,) = ({e.shape[0]},), one pose per "
+            f"edge, got {_fmt_shape(tuple(relative.shape))}"
+        )
+    q, t = common_float(relative.wxyz, relative.translation)
+    args = _problem(fn, e, q, num_nodes, weights, init, iterations, loss, loss_scale)
+    e, q, w, num_nodes, iterations, c = args
+    t = t.astype(q.dtype)
+    out, info = synchronize(e, q, w, num_nodes, init, iterations, loss, c)
+    translation = synchronize_translations(out, t, info["edge_weights"], e, num_nodes)
+    return RigidTransform._new(out, translation)
