@@ -1,4 +1,5 @@
-"""Batched conversions, `vmap(kabsch)` and `fit_rotation` sharded over four devices.
+"""Batched conversions, `vmap(kabsch)` and `fit_rotation` sharded over four devices, and
+`synchronize_rotations` with its edges split over them.
 
 The batch axis is split over a 1-D mesh with `jax.sharding.NamedSharding`; the results
 must equal the unsharded ones, stay sharded (no gather onto one device), and need no
@@ -111,6 +112,33 @@ SCRIPT = textwrap.dedent(
     assert bool(np.all(np.asarray(sharded[1].converged)))
     assert np.array_equal(np.asarray(sharded[1].num_steps), np.asarray(plain[1].num_steps))
     report["fitting"] = "ok"
+
+    # synchronize_rotations with the edge arrays split over the devices (Auto axes): the
+    # node state is replicated, the edge sums are all-reduced.
+    nodes, m = 24, 72
+    chords = rng.integers(0, nodes, size=(m - nodes, 2))
+    chords[:, 1] = (chords[:, 0] + 1 + chords[:, 1] % (nodes - 1)) % nodes
+    ring = np.stack([np.arange(nodes), (np.arange(nodes) + 1) % nodes], 1)
+    edges = np.concatenate([ring, chords]).astype(np.int32)
+    truth = jaxrot.Rotation.from_rotvec(rng.normal(size=(nodes, 3)))
+    noise = jaxrot.Rotation.from_rotvec(0.05 * rng.normal(size=(m, 3)))
+    rel = np.array((noise * truth[edges[:, 1]] * truth[edges[:, 0]].inv()).wxyz)
+    rel[::7] = np.asarray(jaxrot.Rotation.from_rotvec(rng.normal(size=(11, 3))).wxyz)
+    w = rng.uniform(0.5, 1.5, m)
+    sync = jax.jit(
+        lambda e, q, w: jaxrot.synchronize_rotations(
+            e, jaxrot.Rotation.from_quat(q, scalar_first=True), nodes, weights=w, init="chordal"
+        ).wxyz
+    )
+    plain = sync(edges, rel, w)
+    sharded_args = [jax.device_put(x, auto) for x in (edges, rel, w)]
+    compiled = sync.lower(*sharded_args).compile()
+    assert "all-reduce" in compiled.as_text()  # the edges' partial sums
+    with jax.transfer_guard("disallow"):
+        sharded = compiled(*sharded_args)
+    err = float(np.max(np.abs(np.asarray(sharded) - np.asarray(plain))))
+    assert err <= 1e-10, err
+    report["synchronize"] = "ok"
     print("SHARDING_REPORT " + json.dumps(report))
     """
 )
@@ -132,7 +160,10 @@ def test_sharded_equals_unsharded():
     ops = [
         k
         for k in report
-        if k not in ("devices", "fitting") and "kabsch" not in k and "fit_rotation" not in k
+        if k not in ("devices", "fitting", "synchronize")
+        and "kabsch" not in k
+        and "fit_rotation" not in k
     ]
     assert len(ops) == 11 and all(report[k] == "ok" for k in ops), report
     assert report["fitting"] == "ok", report
+    assert report["synchronize"] == "ok", report
