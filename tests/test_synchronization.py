@@ -180,7 +180,7 @@ V = np.random.default_rng(5).normal(size=(E, 4))
 def _l2_cost(e, q, w):
     r = Rotation.from_quat(q, scalar_first=True)
     out = jaxrot.synchronize_rotations(e, r, N, weights=w, init="chordal", iterations=6, loss="l2")
-    return jnp.sum(out.as_rotvec()[1:] ** 2), out.wxyz
+    return jnp.sum(out.wxyz[1:, 1:] ** 2), out.wxyz
 
 
 @pytest.fixture(scope="module")
