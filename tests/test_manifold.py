@@ -367,3 +367,84 @@ def test_bad_shapes_raise_at_trace_time_naming_everything():
         jax.eval_shape(without_hook(manifold.grad)(lambda x: 0.0, argnums=(0.5,)), x)
     with pytest.raises(ValueError, match=r"manifold\.value_and_grad: `argnums` 2"):
         jax.eval_shape(manifold.value_and_grad(lambda x: 0.0, argnums=2), x)
+
+
+def test_left_perturbation_identities_and_gradients():
+    """The left side, on a mixed pytree of batch shape (5,) (an identity and a half-turn in
+    it), in one program: lplus against SciPy's `expm` of the twist on the left,
+    lplus(x, lminus(y, x)) == y, lminus(lplus(x, d), x) == d, the adjoint relations
+    lplus(R, d) == rplus(R, R^T d) and lminus(y, R) == R rminus(y, R), and the left
+    gradient == R @ the right gradient, which also matches central differences of
+    lplus; `perturbation="left"` of retract and apply_updates is lplus."""
+    rng = np.random.default_rng(7)
+    xa, ya = _arrays(rng, (5,)), _arrays(rng, (5,))
+    d = _small_tangents(rng, (5,))
+    target = rng.normal(size=3)
+
+    def f(x):
+        return jnp.sum(jnp.sin(x["R"].apply(target))) + jnp.sum(x["T"].apply(target) ** 2)
+
+    def run(xa, ya, d):
+        x, y = _objects(xa), _objects(ya)
+        left = manifold.lplus(x, d)
+        g_r = jax.vmap(manifold.grad(f))(x)
+        g_l = jax.vmap(manifold.grad(f, perturbation="left"))(x)
+        Rm = x["R"].as_matrix()
+        return {
+            "left": _mats(left),
+            "retract": _mats(manifold.retract(x, d, perturbation="left")),
+            "updates": _mats(manifold.apply_updates(x, d, perturbation="left")),
+            "back": manifold.lminus(left, x),
+            "y_again": _mats(manifold.lplus(x, manifold.lminus(y, x))),
+            "y": _mats(y),
+            "adj_plus": manifold.rplus(x["R"], jnp.einsum("...ji,...j->...i", Rm, d["R"])),
+            "adj_minus": jnp.einsum("...ij,...j->...i", Rm, manifold.rminus(y["R"], x["R"])),
+            "lminus_R": manifold.lminus(y["R"], x["R"]),
+            "R": Rm,
+            "quats": (left["R"].wxyz, left["T"].rotation.wxyz),
+            "g_r": g_r,
+            "g_l": g_l,
+        }
+
+    out = jax.device_get(fast_jit(run)(xa, ya, d))
+    x = jax.device_get(fast_jit(lambda a: _mats(_objects(a)))(xa))
+    for i in range(5):
+        assert_close(out["left"]["R"][i], scipy.linalg.expm(_hat(d["R"][i])) @ x["R"][i], 1e-12)
+        assert_close(out["left"]["T"][i], scipy.linalg.expm(_twist(d["T"][i])) @ x["T"][i], 1e-12)
+    assert_close(out["left"]["a"], xa["a"] + d["a"], 1e-15)
+    for key in ("retract", "updates", "y_again"):
+        ref = out["left"] if key != "y_again" else out["y"]
+        for leaf in ("R", "T", "a"):
+            assert_close(out[key][leaf], ref[leaf], 1e-12, f"{key} {leaf}")
+    for leaf in ("R", "T", "a"):
+        assert_close(out["back"][leaf], d[leaf], 1e-10, f"lminus(lplus) {leaf}")
+    assert_close(out["adj_plus"].as_matrix(), out["left"]["R"], 1e-12)
+    assert_close(out["adj_minus"], out["lminus_R"], 1e-12)
+    for q in out["quats"]:
+        _canonical(q, "lplus stores canonical quaternions")
+    assert_close(out["g_l"]["R"], np.einsum("nij,nj->ni", out["R"], out["g_r"]["R"]), 1e-12)
+    assert_close(out["g_l"]["a"], out["g_r"]["a"], 0.0)
+
+    # central differences of f(lplus(x, e_k h)) at the first element (the identity)
+    def f_left(xa, dv):
+        x = jax.tree.map(lambda v: v[0], _objects(xa), is_leaf=lambda v: False)
+        return f(manifold.lplus(x, dv))
+
+    zeros = {"R": np.zeros(3), "T": np.zeros(6), "a": np.zeros(2)}
+    h = 1e-6
+    steps = []
+    for leaf, n in (("R", 3), ("T", 6)):
+        for k in range(n):
+            for sign in (1.0, -1.0):
+                dv = {key: v.copy() for key, v in zeros.items()}
+                dv[leaf][k] = sign * h
+                steps.append(dv)
+    stacked = jax.tree.map(lambda *v: np.stack(v), *steps)
+    values = np.asarray(fast_jit(jax.vmap(f_left, in_axes=(None, 0)))(xa, stacked))
+    fd = (values[0::2] - values[1::2]) / (2 * h)
+    assert_close(fd[:3], out["g_l"]["R"][0], 1e-7, "left gradient vs FD (rotation)")
+    assert_close(fd[3:], out["g_l"]["T"][0], 1e-7, "left gradient vs FD (transform)")
+    with pytest.raises(ValueError, match=r"manifold.grad: `perturbation`"):
+        manifold.grad(f, perturbation="up")
+    with pytest.raises(ValueError, match=r"manifold.retract: `perturbation`"):
+        manifold.retract(_objects(xa), d, perturbation="both")

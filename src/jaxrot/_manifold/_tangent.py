@@ -64,13 +64,26 @@ def _tangent_input(fn: str, name: str, x, d):
     return d
 
 
-def _rplus_leaf(fn: str, name: str, x, d):
+PERTURBATIONS = ("right", "left")
+
+
+def _check_perturbation(fn: str, perturbation) -> str:
+    if not isinstance(perturbation, str) or perturbation not in PERTURBATIONS:
+        raise ValueError(
+            f"{fn}: `perturbation` must be one of {PERTURBATIONS}, got {perturbation!r}"
+        )
+    return perturbation
+
+
+def _plus_leaf(fn: str, name: str, x, d, left: bool = False):
     d = _tangent_input(fn, name, x, d)
     if isinstance(x, Rotation):
-        return x * Rotation.from_rotvec(d)
-    if isinstance(x, RigidTransform):
-        return x * RigidTransform.from_exp_coords(d)
-    return as_float(x, "x", fn=fn) + d
+        e = Rotation.from_rotvec(d)
+    elif isinstance(x, RigidTransform):
+        e = RigidTransform.from_exp_coords(d)
+    else:
+        return as_float(x, "x", fn=fn) + d
+    return e * x if left else x * e
 
 
 def _leaf_name(v) -> str:
@@ -80,24 +93,33 @@ def _leaf_name(v) -> str:
     return f"array of shape {_fmt_shape(tuple(jnp.shape(v)))}"
 
 
-def _rminus_leaf(fn: str, y, x):
+def _minus_leaf(fn: str, y, x, left: bool = False):
     same_type = type(x) is type(y) if _is_group(x) or _is_group(y) else True
     if not same_type or _tangent_shape(x) != _tangent_shape(y):
         raise ValueError(
             f"{fn}: argument `y` must match `x` leaf by leaf: expected a {_leaf_name(x)}, "
             f"got a {_leaf_name(y)}"
         )
-    if isinstance(x, Rotation):
-        return (x.inv() * y).as_rotvec()
-    if isinstance(x, RigidTransform):
-        return (x.inv() * y).as_exp_coords()
-    return as_float(y, "y", fn=fn) - as_float(x, "x", fn=fn)
+    if not _is_group(x):
+        return as_float(y, "y", fn=fn) - as_float(x, "x", fn=fn)
+    e = y * x.inv() if left else x.inv() * y
+    return e.as_rotvec() if isinstance(x, Rotation) else e.as_exp_coords()
+
+
+def _plus_tree(fn: str, name: str, x, delta, perturbation: str = "right"):
+    left = _check_perturbation(fn, perturbation) == "left"
+    return jax.tree_util.tree_map(
+        lambda a, d: _plus_leaf(fn, name, a, d, left), x, delta, is_leaf=_is_group
+    )
 
 
 def _rplus_tree(fn: str, name: str, x, delta):
-    return jax.tree_util.tree_map(
-        lambda a, d: _rplus_leaf(fn, name, a, d), x, delta, is_leaf=_is_group
-    )
+    return _plus_tree(fn, name, x, delta)
+
+
+def _minus_tree(fn: str, y, x, perturbation: str = "right"):
+    left = _check_perturbation(fn, perturbation) == "left"
+    return jax.tree_util.tree_map(lambda b, a: _minus_leaf(fn, b, a, left), y, x, is_leaf=_is_group)
 
 
 def rplus(x: PyTree, delta: PyTree) -> PyTree:
@@ -128,9 +150,11 @@ def rplus(x: PyTree, delta: PyTree) -> PyTree:
     return _rplus_tree("manifold.rplus", "delta", x, delta)
 
 
-def retract(x: PyTree, delta: PyTree) -> PyTree:
+def retract(x: PyTree, delta: PyTree, *, perturbation: str = "right") -> PyTree:
     r"""The retraction of the manifold optimisers: the exponential map on the right,
-    `retract(x, delta) == rplus(x, delta)`, $R_x(\delta) = x \exp(\delta^\wedge)$.
+    `retract(x, delta) == rplus(x, delta)`, $R_x(\delta) = x \exp(\delta^\wedge)$, or on
+    the left with `perturbation="left"`, `retract(x, delta, perturbation="left") ==
+    lplus(x, delta)`.
 
     The exact exponential, not a first-order approximation: `rminus(retract(x, d), x)
     == d` for rotation parts with $|\phi| < \pi$.
@@ -139,17 +163,21 @@ def retract(x: PyTree, delta: PyTree) -> PyTree:
 
     - `x`: a pytree of `Rotation`, `RigidTransform` and array leaves.
     - `delta`: tangent vectors of the structure and shapes of `zero_tangents(x)`.
+    - `perturbation`: `"right"` ($x \exp(\delta^\wedge)$) or `"left"`
+      ($\exp(\delta^\wedge) x$).
 
     **Returns:**
 
     A pytree of the structure of `x`, each leaf of its shape.
     """
-    return _rplus_tree("manifold.retract", "delta", x, delta)
+    return _plus_tree("manifold.retract", "delta", x, delta, perturbation)
 
 
-def apply_updates(x: PyTree, updates: PyTree) -> PyTree:
+def apply_updates(x: PyTree, updates: PyTree, *, perturbation: str = "right") -> PyTree:
     r"""Apply an optimiser's updates and stay on the groups: the manifold version of
-    `optax.apply_updates`, `apply_updates(x, updates) == rplus(x, updates)`.
+    `optax.apply_updates`, `apply_updates(x, updates) == rplus(x, updates)` (or
+    `lplus(x, updates)` with `perturbation="left"`, for gradients taken with the same
+    option).
 
     `updates` is what an optax `GradientTransformation.update` returns when it is fed
     the tangent gradients of [`jaxrot.manifold.grad`][] and initialised with
@@ -161,12 +189,14 @@ def apply_updates(x: PyTree, updates: PyTree) -> PyTree:
 
     - `x`: a pytree of `Rotation`, `RigidTransform` and array leaves.
     - `updates`: tangent vectors of the structure and shapes of `zero_tangents(x)`.
+    - `perturbation`: `"right"` or `"left"`, the side of the gradients the updates come
+      from.
 
     **Returns:**
 
     A pytree of the structure of `x`, each leaf of its shape.
     """
-    return _rplus_tree("manifold.apply_updates", "updates", x, updates)
+    return _plus_tree("manifold.apply_updates", "updates", x, updates, perturbation)
 
 
 def rminus(y: PyTree, x: PyTree) -> PyTree:
@@ -190,9 +220,53 @@ def rminus(y: PyTree, x: PyTree) -> PyTree:
 
     A pytree of arrays of the structure of `zero_tangents(x)`.
     """
-    return jax.tree_util.tree_map(
-        lambda b, a: _rminus_leaf("manifold.rminus", b, a), y, x, is_leaf=_is_group
-    )
+    return _minus_tree("manifold.rminus", y, x)
+
+
+def lplus(x: PyTree, delta: PyTree) -> PyTree:
+    r"""Move every leaf of a pytree along a tangent vector, perturbing on the left:
+    $\delta \oplus_L x = \exp(\delta^\wedge)\, x$ (manif's `lplus`).
+
+    Leaf by leaf, for a `Rotation` `x`, `lplus(x, d) == Rotation.from_rotvec(d) * x`
+    ($\exp(S_d) R$: `d` is a rotation vector in the reference (space) frame, where
+    [`jaxrot.manifold.rplus`][]'s is in the body frame); for a `RigidTransform`,
+    `lplus(x, d) == RigidTransform.from_exp_coords(d) * x`, `d = (phi, rho)`; for an array
+    leaf, `lplus(x, d) == x + d`. The two sides are related by the adjoint: for rotations
+    `lplus(x, d) == rplus(x, R^T d)` ($\exp(S_d) R = R \exp(S_{R^T d})$). So
+    `lplus(x, zero_tangents(x)) == x` and `lplus(x, lminus(y, x)) == y`.
+
+    **Arguments:**
+
+    - `x`: a pytree of `Rotation`, `RigidTransform` and array leaves.
+    - `delta`: a pytree of arrays of the structure and shapes of `zero_tangents(x)`.
+
+    **Returns:**
+
+    A pytree of the structure of `x`, each leaf of its shape.
+    """
+    return _plus_tree("manifold.lplus", "delta", x, delta, "left")
+
+
+def lminus(y: PyTree, x: PyTree) -> PyTree:
+    r"""The tangent vector from `x` to `y`, on the left: $y \ominus_L x = \log(y x^{-1})^\vee$,
+    the inverse of [`jaxrot.manifold.lplus`][] (manif's `lminus`).
+
+    Leaf by leaf, `lminus(y, x) == (y * x.inv()).as_rotvec()` for `Rotation`s,
+    `(y * x.inv()).as_exp_coords()` for `RigidTransform`s (`(phi, rho)`) and `y - x` for
+    arrays. So `lplus(x, lminus(y, x)) == y`, and for rotations
+    `lminus(y, x) == R @ rminus(y, x)` (the adjoint of $R$ maps the body-frame difference
+    to the reference frame).
+
+    **Arguments:**
+
+    - `y`: a pytree of the structure of `x`, each leaf of the same type and shape.
+    - `x`: a pytree of `Rotation`, `RigidTransform` and array leaves.
+
+    **Returns:**
+
+    A pytree of arrays of the structure of `zero_tangents(x)`.
+    """
+    return _minus_tree("manifold.lminus", y, x, "left")
 
 
 def _zeros_leaf(x):
@@ -231,9 +305,10 @@ def _argnums(fn: str, argnums) -> tuple[tuple[int, ...], bool]:
     raise TypeError(f"{fn}: `argnums` must be an int or a tuple of ints, got {argnums!r}")
 
 
-def _tangent_function(fn_name: str, f, argnums, has_aux):
+def _tangent_function(fn_name: str, f, argnums, has_aux, perturbation):
     nums, many = _argnums(fn_name, argnums)
     has_aux = check_flag(fn_name, "has_aux", has_aux)
+    perturbation = _check_perturbation(fn_name, perturbation)
 
     def with_tangents(*args, **kwargs):
         for i in nums:
@@ -246,7 +321,7 @@ def _tangent_function(fn_name: str, f, argnums, has_aux):
         def at_deltas(*deltas):
             moved = list(args)
             for i, d in zip(nums, deltas, strict=True):
-                moved[i] = _rplus_tree(fn_name, "delta", args[i], d)
+                moved[i] = _plus_tree(fn_name, "delta", args[i], d, perturbation)
             return f(*moved, **kwargs)
 
         zeros = [zero_tangents(args[i]) for i in nums]
@@ -257,7 +332,11 @@ def _tangent_function(fn_name: str, f, argnums, has_aux):
 
 
 def value_and_grad(
-    f: Callable[..., Any], *, argnums: int | Sequence[int] = 0, has_aux: Flag = False
+    f: Callable[..., Any],
+    *,
+    argnums: int | Sequence[int] = 0,
+    has_aux: Flag = False,
+    perturbation: str = "right",
 ) -> Callable[..., Any]:
     r"""The value of `f` and its gradient in the tangent space of its argument(s).
 
@@ -269,7 +348,9 @@ def value_and_grad(
     `RigidTransform` leaf, shape `x.shape + (6,)`, ordered `(phi, rho)` as
     [`jaxrot.manifold.rplus`][]; for an array leaf, the ordinary gradient. A step
     `rplus(x, -lr * g)` is gradient descent on the manifold. Works under `jit` and
-    `vmap`; finite at the identity and at the half-turn.
+    `vmap`; finite at the identity and at the half-turn. With `perturbation="left"` the
+    gradient is that of `lambda d: f(lplus(x, d), ...)`, in the reference frame: for a
+    `Rotation` leaf `g_left == R @ g_right`.
 
     **Arguments:**
 
@@ -277,6 +358,7 @@ def value_and_grad(
     - `argnums`: which positional argument(s) to differentiate, an int or a tuple of ints
       (as `jax.value_and_grad`).
     - `has_aux`: whether `f` returns `(value, aux)`.
+    - `perturbation`: `"right"` (`rplus`, the default) or `"left"` (`lplus`).
 
     **Returns:**
 
@@ -284,11 +366,15 @@ def value_and_grad(
     with `has_aux`; `grads` has the structure and shapes of `zero_tangents(x)` (a tuple of
     them when `argnums` is a tuple).
     """
-    return _tangent_function("manifold.value_and_grad", f, argnums, has_aux)
+    return _tangent_function("manifold.value_and_grad", f, argnums, has_aux, perturbation)
 
 
 def grad(
-    f: Callable[..., Any], *, argnums: int | Sequence[int] = 0, has_aux: Flag = False
+    f: Callable[..., Any],
+    *,
+    argnums: int | Sequence[int] = 0,
+    has_aux: Flag = False,
+    perturbation: str = "right",
 ) -> Callable[..., Any]:
     r"""The gradient of `f` in the tangent space of its argument(s), perturbing on the
     right: `grad(f)(x, ...) == jax.grad(lambda d: f(rplus(x, d), ...))(zero_tangents(x))`.
@@ -296,13 +382,16 @@ def grad(
     The gradient of `value_and_grad` without the value: for a `Rotation` leaf
     $\partial f(R \exp(S_\delta)) / \partial \delta$ at $\delta = 0$, shape
     `x.shape + (3,)`; for a `RigidTransform` leaf shape `x.shape + (6,)`, `(phi, rho)`;
-    for an array leaf the ordinary gradient. Works under `jit` and `vmap`.
+    for an array leaf the ordinary gradient. Works under `jit` and `vmap`. With
+    `perturbation="left"`, `grad(f, perturbation="left")(x, ...) ==
+    jax.grad(lambda d: f(lplus(x, d), ...))(zero_tangents(x))`.
 
     **Arguments:**
 
     - `f`: a function of pytrees returning a scalar (or `(scalar, aux)` with `has_aux`).
     - `argnums`: which positional argument(s) to differentiate, an int or a tuple of ints.
     - `has_aux`: whether `f` returns `(value, aux)`.
+    - `perturbation`: `"right"` (`rplus`, the default) or `"left"` (`lplus`).
 
     **Returns:**
 
@@ -310,7 +399,7 @@ def grad(
     `(grads, aux)` with `has_aux`.
     """
     has_aux = check_flag("manifold.grad", "has_aux", has_aux)
-    vg = _tangent_function("manifold.grad", f, argnums, has_aux)
+    vg = _tangent_function("manifold.grad", f, argnums, has_aux, perturbation)
 
     def gradient(*args, **kwargs):
         value, grads = vg(*args, **kwargs)
