@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 import pytest
+import scipy.linalg
 from jax.flatten_util import ravel_pytree
 from scipy.spatial.transform import Rotation as SpRotation
 
@@ -219,6 +220,22 @@ def test_other_solvers_and_the_recentring_limit():
     r = np.einsum("bij,kj->kbi", ref, src) - dst
     expected = np.linalg.inv(jac.T @ jac) * np.sum(r**2) / (jac.shape[0] - jac.shape[1])
     assert_close(res.covariance, expected, 1e-9 * np.abs(expected).max(), "scaled covariance")
+    # The left chart: the same estimate, and the covariance moved by the adjoint,
+    # Sigma_left = R Sigma_right R^T block by block.
+    left = manifold.least_squares(
+        _rotation_residuals,
+        far,
+        data,
+        solver=optx.GaussNewton(rtol=1e-10, atol=1e-10),
+        covariance=True,
+        scale_covariance=True,
+        perturbation="left",
+    )
+    assert bool(left.converged), left.status
+    assert_close(left.value.as_matrix(), ref, 1e-9, "Gauss-Newton, left chart")
+    adjoint = scipy.linalg.block_diag(*ref)
+    expected_left = adjoint @ expected @ adjoint.T
+    assert_close(left.covariance, expected_left, 1e-9 * np.abs(expected).max(), "left covariance")
 
     dogleg = optx.Dogleg(rtol=1e-10, atol=1e-10)
     for x0, charts, ok in ((near, 1, True), (far, 1, False), (far, 8, True)):
@@ -254,3 +271,5 @@ def test_bad_input_raises_value_errors_naming_the_argument():
         manifold.least_squares(_rotation_residuals, x0, data, solver="lm")
     with pytest.raises(ValueError, match=r"least_squares: option `max_steps`"):
         manifold.least_squares(_rotation_residuals, x0, data, max_steps=0)
+    with pytest.raises(ValueError, match=r"least_squares: `perturbation`"):
+        manifold.least_squares(_rotation_residuals, x0, data, perturbation="middle")

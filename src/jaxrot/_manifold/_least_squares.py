@@ -20,7 +20,7 @@ from .._fitting._status import FitStatus, status_from_optimistix
 from .._numerics._checks import Flag, Tolerance, _fmt_shape, check_flag, check_tolerance
 from .._numerics._safe import safe_reciprocal
 from .._numerics._tolerances import compute_dtype, default_atol
-from ._tangent import _is_group, _rplus_tree, _tangent_shape
+from ._tangent import _check_perturbation, _is_group, _plus_tree, _tangent_shape
 
 _FN = "manifold.least_squares"
 
@@ -235,7 +235,9 @@ def _covariance(s, vt, r, *, scale):
 
 
 @eqx.filter_jit
-def _least_squares_jit(residual_fn, x0, args, solver, *, max_steps, max_charts, covariance, scale):
+def _least_squares_jit(
+    residual_fn, x0, args, solver, *, max_steps, max_charts, covariance, scale, perturbation
+):
     """Everything after the checks, compiled once per function, solver, options and
     shapes (`residual_fn` and the solver's non-array fields are static, `max_charts` is
     traced)."""
@@ -248,7 +250,9 @@ def _least_squares_jit(residual_fn, x0, args, solver, *, max_steps, max_charts, 
 
     def chart_residuals(y, base_and_args):
         base, user_args = base_and_args
-        return _flat(residual_fn(_rplus_tree(_FN, "delta", base, unravel(y)), user_args))
+        return _flat(
+            residual_fn(_plus_tree(_FN, "delta", base, unravel(y), perturbation), user_args)
+        )
 
     def cond(carry):
         charts, _, status, _, far = carry
@@ -263,7 +267,7 @@ def _least_squares_jit(residual_fn, x0, args, solver, *, max_steps, max_charts, 
         delta = unravel(sol.value)
         far = _largest_angle(x, delta) > _CHART_RADIUS
         steps = steps + jnp.asarray(sol.stats["num_steps"], jnp.int32)
-        return charts + 1, _rplus_tree(_FN, "delta", x, delta), status, steps, far
+        return charts + 1, _plus_tree(_FN, "delta", x, delta, perturbation), status, steps, far
 
     start = (jnp.int32(0), x0, FitStatus.successful, jnp.int32(0), jnp.array(True))
     charts, x, status, steps, far = jax.lax.while_loop(cond, body, start)
@@ -283,7 +287,7 @@ def _least_squares_jit(residual_fn, x0, args, solver, *, max_steps, max_charts, 
     take = (status == FitStatus.successful) & jnp.all(jnp.isfinite(step))
     step = jnp.where(take, step, 0.0)
     # the residuals there to first order: the error, O(|step|^2), is below rounding
-    x, r = _rplus_tree(_FN, "delta", x, unravel(step)), r + jac @ step
+    x, r = _plus_tree(_FN, "delta", x, unravel(step), perturbation), r + jac @ step
 
     # The covariance is that of J before the step: J moves by O(|step|), below rounding.
     cost = 0.5 * (r @ r)
@@ -311,6 +315,7 @@ def least_squares(
     max_charts: int = 8,
     covariance: Flag = False,
     scale_covariance: Flag = False,
+    perturbation: str = "right",
 ) -> LeastSquaresResult:
     r"""Minimise $\tfrac12 |r(x)|^2$ over a pytree $x$ of `Rotation`, `RigidTransform` and
     array leaves: an optimistix least-squares solve in the tangent space, on the manifold.
@@ -318,7 +323,8 @@ def least_squares(
     The solver sees the residuals as a function of a tangent $\delta$ at a base point
     $x_k$, $\delta \mapsto r(x_k \oplus \delta)$ with
     $x_k \oplus \delta = $ `rplus(x_k, delta)` (the right perturbation
-    $x \exp(\delta^\wedge)$ of [`jaxrot.manifold.rplus`][]), started at $\delta = 0$ and
+    $x \exp(\delta^\wedge)$ of [`jaxrot.manifold.rplus`][]; with `perturbation="left"`,
+    `lplus(x_k, delta)`, $\exp(\delta^\wedge) x$), started at $\delta = 0$ and
     $x_0 = $ `x0`. A chart is good only locally (at $|\phi| = 2\pi$ the map is singular),
     so the base point is re-centred: after a solve ending at $\delta^\star$, $x_{k+1} =
     x_k \oplus \delta^\star$, and the solve runs again from $x_{k+1}$ while some rotation
@@ -370,6 +376,9 @@ def least_squares(
     - `max_charts`: the most charts (re-centrings).
     - `covariance`: also return the tangent covariance.
     - `scale_covariance`: multiply it by $\hat\sigma^2$.
+    - `perturbation`: `"right"` (`rplus`) or `"left"` (`lplus`): the chart, and the
+      tangent of the covariance (for a rotation the left covariance is
+      $R\,\Sigma_{\text{right}} R^T$).
 
     All options are keyword-only.
 
@@ -409,5 +418,6 @@ def least_squares(
         max_charts=jnp.asarray(_check_count("max_charts", max_charts), jnp.int32),
         covariance=check_flag(_FN, "covariance", covariance),
         scale=check_flag(_FN, "scale_covariance", scale_covariance),
+        perturbation=_check_perturbation(_FN, perturbation),
     )
     return _cast_back(res, x0, dtype)
