@@ -1,7 +1,11 @@
 """`jaxrot.average_rotations`: the chordal mean against `Rotation.mean` and SciPy, the
 properties that separate the four methods (optimality of the geodesic mean, the median's
-and the robust mean's indifference to outliers), weights, left-invariance, gradients
-against finite differences, batches under jit and vmap, float32 and bad values."""
+and the robust mean's indifference to outliers), weights, left-invariance, implicit
+derivatives against finite differences and the unrolled iteration (jacfwd, jacrev,
+float32), batches under jit and vmap, float32 and bad values.
+
+Two compiled programs (values, derivatives) check every method at once: each compile
+costs seconds on this suite's machines."""
 
 import jax
 import jax.numpy as jnp
@@ -11,11 +15,12 @@ from scipy.spatial.transform import Rotation as SciPyRotation
 
 import jaxrot
 from jaxrot import Rotation
-from jaxrot._fitting._averaging import residuals
+from jaxrot._fitting._averaging import average_quats, residuals
 
 from .helpers import assert_close, fast_jit
 
 METHODS = ("chordal", "geodesic", "median", "robust")
+ITERATIVE = METHODS[1:]
 TRUTH = np.array([0.3, -0.2, 1.0])
 
 
@@ -37,18 +42,10 @@ def _angle(a, b):
     return 2 * np.arccos(np.clip(d, 0, 1))
 
 
-def test_chordal_is_rotation_mean_and_scipy_mean():
-    q = _cluster(12, 0.7, 0)
-    w = np.random.default_rng(1).uniform(0.1, 2.0, 12)
-    got = jaxrot.average_rotations(_rot(q), w).wxyz
-    assert_close(got, _rot(q).mean(w).wxyz, 1e-14)
-    ref = SciPyRotation.from_quat(np.roll(q, -1, axis=-1)).mean(w).as_quat()
-    assert _angle(got, np.roll(ref, 1)) < 1e-7  # arccos of a dot product: ~1e-8 resolution
-    assert_close(np.abs(np.sum(np.asarray(got) * np.roll(ref, 1))), 1.0, 1e-14)
+# --------------------------------------------------------------------------------------
+# Values: one program, every method on a (9, 40) batch of problems
+# --------------------------------------------------------------------------------------
 
-
-# One program: every method on a tight, a spread and an outlier set, the zero-weight and
-# left-invariance checks, and the optimality residual of the geodesic mean.
 TIGHT, SPREAD = _cluster(40, 0.01, 2), _cluster(40, 0.6, 3)
 WIDE = _cluster(40, 1.0, 4)
 # 30 samples within ~0.05 rad of the truth and 10 outliers about 2.5 rad away from it.
@@ -57,31 +54,63 @@ OUTLIERS = _cluster(10, 0.2, 6, center=TRUTH + np.array([2.0, 1.0, -1.0]))
 OUT = np.concatenate([INLIERS, OUTLIERS])
 G = np.roll(SciPyRotation.from_rotvec([1.0, -2.0, 0.5]).as_quat(), 1)
 W = np.random.default_rng(7).uniform(0.2, 1.5, 40)
+# Chordal against SciPy: 12 samples with weights.
+CHORDAL_Q = _cluster(12, 0.7, 0)
+CHORDAL_W = np.random.default_rng(1).uniform(0.1, 2.0, 12)
+# Broadcasting: (N,) weights over a (2, N) batch.
+TWO = np.stack([_cluster(4, 0.1, 0), _cluster(4, 0.5, 1)])
+TWO_W = np.array([1.0, 2.0, 0.5, 1.0])
+
+PROBLEMS = ("tight", "spread", "wide_w", "out", "zero_w", "left", "neg_w", "nan_q", "all_0")
+GOOD = 6  # the rows before are good problems, the rows after bad values
 
 
-PROBLEMS = ("tight", "spread", "wide_w", "out", "zero_w", "left")
+def _value_problems():
+    one = np.ones(40)
+    nan_q = SPREAD.copy()
+    nan_q[0] = np.nan
+    neg_w = W.copy()
+    neg_w[2] = -1.0
+    left = np.asarray(jaxrot.quat_multiply(G, SPREAD))
+    q = np.stack([TIGHT, SPREAD, WIDE, OUT, OUT, left, SPREAD, nan_q, SPREAD])
+    zero_w = np.concatenate([np.ones(30), np.zeros(10)])
+    w = np.stack([one, one, W, one, zero_w, one, neg_w, one, np.zeros(40)])
+    return q, w
 
 
 @fast_jit
-def _property_program():
-    # The N = 40 problems as one (6, 40) batch per method; the inliers alone (N = 30).
-    q = jnp.stack([TIGHT, SPREAD, WIDE, OUT, OUT, jaxrot.quat_multiply(G, SPREAD)])
-    one = jnp.ones(40)
-    w = jnp.stack([one, one, W, one, jnp.concatenate([jnp.ones(30), jnp.zeros(10)]), one])
+def _value_program(q, w):
     res = {}
     for m in METHODS:
-        x = jaxrot.average_rotations(_rot(q), w, method=m).wxyz
+        avg = lambda q, w, m=m: jaxrot.average_rotations(_rot(q), w, method=m).wxyz  # noqa: E731
+        x = avg(q, w)
         res[m] = dict(zip(PROBLEMS, x, strict=True))
-        res[m]["inl"] = jaxrot.average_rotations(_rot(INLIERS), method=m).wxyz
-    for name, qi, wi in (("spread", SPREAD, one), ("wide_w", WIDE, W)):
+        res[m]["batch"] = x
+        res[m]["vmap"] = jax.vmap(avg)(q, w)
+        res[m]["inl"] = avg(INLIERS, None)
+    for name, qi, wi in (("spread", SPREAD, np.ones(40)), ("wide_w", WIDE, W)):
         x = res["geodesic"][name]
         res["geodesic"]["opt_" + name] = jnp.sum(wi[:, None] * residuals(x, jnp.asarray(qi)), 0)
+    res["chordal_w"] = jaxrot.average_rotations(_rot(CHORDAL_Q), CHORDAL_W).wxyz
+    res["rotation_mean_w"] = _rot(CHORDAL_Q).mean(CHORDAL_W).wxyz
+    res["two"] = jaxrot.average_rotations(_rot(TWO), TWO_W).wxyz
+    res["two_1"] = jaxrot.average_rotations(_rot(TWO[1]), TWO_W).wxyz
+    res["two_flat"] = jaxrot.average_rotations(_rot(TWO.reshape(-1, 4))).wxyz
+    res["two_mean"] = _rot(TWO).mean().wxyz
     return res
 
 
 @pytest.fixture(scope="module")
 def props():
-    return jax.tree_util.tree_map(np.asarray, _property_program())
+    return jax.tree_util.tree_map(np.asarray, _value_program(*_value_problems()))
+
+
+def test_chordal_is_rotation_mean_and_scipy_mean(props):
+    got = props["chordal_w"]
+    assert_close(got, props["rotation_mean_w"], 1e-14)
+    ref = SciPyRotation.from_quat(np.roll(CHORDAL_Q, -1, axis=-1)).mean(CHORDAL_W).as_quat()
+    assert _angle(got, np.roll(ref, 1)) < 1e-7  # arccos of a dot product: ~1e-8 resolution
+    assert_close(np.abs(np.sum(got * np.roll(ref, 1))), 1.0, 1e-14)
 
 
 def test_geodesic_mean_is_stationary(props):
@@ -115,97 +144,167 @@ def test_zero_weight_removes_a_sample_and_left_invariance(props):
         assert _angle(props[m]["left"], moved) < 1e-7, m
 
 
-def _grad_program(method, q0, w0, dirs):
-    """Reverse-mode (grad) and forward-mode (jvp) derivatives of a scalar of the mean with
-    respect to tangent perturbations of the samples and to the weights, against central
-    differences along `dirs`; vmapped over the problems of `q0` `(P, N, 4)`."""
-    c = jnp.array([0.3, -0.7, 0.5])
-
-    def f(q0, d, w):
-        q = jaxrot.quat_multiply(q0, jaxrot.rotvec_to_quat(d))
-        x = jaxrot.average_rotations(_rot(q), w, method=method)
-        return jnp.dot(c, x.as_rotvec())
-
-    def one(q0, u, v):
-        d0 = jnp.zeros(q0.shape[:-1] + (3,))
-        gd, gw = jax.grad(f, argnums=(1, 2))(q0, d0, w0)
-        rev = jnp.sum(gd * u) + jnp.sum(gw * v)
-        # One forward-mode program gives the jvp at 0 and the values at +-h (the central
-        # difference): jvp at t * (u, v) for t = 0, h, -h.
-        h = 1e-6
-        vals, tans = jax.vmap(
-            lambda t: jax.jvp(lambda d, w: f(q0, d, w), (t * u, w0 + t * v), (u, v))
-        )(jnp.array([0.0, h, -h]))
-        return rev, tans[0], (vals[1] - vals[2]) / (2 * h)
-
-    return jax.vmap(one)(q0, *dirs)
+def test_batches_vmap_and_bad_values(props):
+    # Rows 0-5: good problems; 6: a negative weight; 7: a NaN sample; 8: all weights 0.
+    for m in METHODS:
+        batched, mapped = props[m]["batch"], props[m]["vmap"]
+        assert batched.shape == (len(PROBLEMS), 4), m
+        assert_close(batched[:GOOD], mapped[:GOOD], 1e-12, m)
+        assert np.all(np.isfinite(batched[:GOOD])), m
+        assert np.all(np.isnan(batched[GOOD:])) and np.all(np.isnan(mapped[GOOD:])), m
 
 
-def test_gradients_match_finite_differences():
-    # Problems 0-1: six distinct samples; 2-3: the first three coincide (the median sits
-    # on them, d_i = 0 for three samples at once); 4: all at the identity (d_i = 0 for
-    # all); 5: a cluster around a half-turn. Derivatives must be finite everywhere.
-    q = _cluster(6, 0.3, 8)
-    dup = np.concatenate([q[:1], q[:1], q[:1], q[3:]])
-    ident = np.tile([1.0, 0.0, 0.0, 0.0], (6, 1))
-    half = _cluster(6, 0.3, 12, center=np.array([np.pi, 0.0, 0.0]))
-    rng = np.random.default_rng(10)
-    P = 6
-    q0 = jnp.asarray(np.stack([q, q, dup, dup, ident, half]))
-    w0 = jnp.asarray(rng.uniform(0.5, 1.5, 6))
-    dirs = (jnp.asarray(rng.normal(size=(P, 6, 3))), jnp.asarray(rng.normal(size=(P, 6))))
-    # The chordal mean is quat_mean: test_gradients::test_quat_mean_gradients.
-    iterative = METHODS[1:]
-    prog = fast_jit(lambda: [_grad_program(m, q0, w0, dirs) for m in iterative])
-    for m, (rev, fwd, fd) in zip(iterative, jax.device_get(prog()), strict=True):
-        assert np.all(np.isfinite(rev)) and np.all(np.isfinite(fwd)), m
-        assert_close(rev, fwd, 1e-9, m)
-        assert_close(rev[[0, 1, 5]], fd[[0, 1, 5]], 1e-6, m)
-
-
-def test_batches_vmap_float32_and_bad_values():
-    # Rows 0-2: good problems; 3: a negative weight; 4: a NaN sample; 5: all weights 0.
-    q = np.stack([_cluster(8, 0.4, s) for s in range(6)])  # (B, N) = (6, 8)
-    w = np.random.default_rng(11).uniform(0.5, 1.5, (6, 8))
-    w[3, 2] = -1.0
-    q[4, 0] = np.nan
-    w[5] = 0.0
-
-    @fast_jit
-    def program(q, w):
-        out = {}
-        for m in METHODS:
-            avg = lambda q, w, m=m: jaxrot.average_rotations(_rot(q), w, method=m).wxyz  # noqa: E731
-            out[m] = (
-                avg(q, w),
-                jax.vmap(avg)(q[:3], w[:3]),
-                avg(q[:3].astype(jnp.float32), w[:3].astype(jnp.float32)),
-            )
-        return out
-
-    for m, (batched, mapped, f32) in program(q, w).items():
-        batched = np.asarray(batched)
-        assert batched.shape == (6, 4) and f32.dtype == jnp.float32, m
-        assert_close(batched[:3], mapped, 1e-12, m)
-        assert_close(f32, batched[:3], 1e-5, m)
-        assert np.all(np.isfinite(batched[:3])) and np.all(np.isnan(batched[3:])), m
-
-
-def test_structural_errors_and_broadcast_weights():
-    r = _rot(_cluster(4, 0.1, 0))
+def test_broadcast_weights_and_flattened_batches(props):
     # (N,) weights broadcast over a (2, N) batch; a flattened batch is one problem.
-    two = np.stack([_cluster(4, 0.1, 0), _cluster(4, 0.5, 1)])
-    w = np.array([1.0, 2.0, 0.5, 1.0])
-    got = jaxrot.average_rotations(_rot(two), w).wxyz
-    assert got.shape == (2, 4)
-    assert_close(got[1], jaxrot.average_rotations(_rot(two[1]), w).wxyz, 1e-14)
-    flat = Rotation.from_quat(_rot(two).as_quat().reshape(-1, 4))
-    assert_close(jaxrot.average_rotations(flat).wxyz, _rot(two).mean().wxyz, 1e-14)
-    with pytest.raises(ValueError, match="average_rotations.*empty"):
-        jaxrot.average_rotations(r[:0])
-    with pytest.raises(ValueError, match="average_rotations.*N >= 1"):
-        jaxrot.average_rotations(r[0])
-    with pytest.raises(ValueError, match="average_rotations.*weights"):
-        jaxrot.average_rotations(r, np.ones(3))
-    with pytest.raises(ValueError, match="average_rotations.*method"):
-        jaxrot.average_rotations(r, method="mean")
+    assert props["two"].shape == (2, 4)
+    assert_close(props["two"][1], props["two_1"], 1e-14)
+    assert_close(props["two_flat"], props["two_mean"], 1e-14)
+
+
+def test_structural_errors():
+    # Shape and option errors are raised while tracing: eval_shape traces, compiles nothing.
+    def raises(match, *args, **kwargs):
+        with pytest.raises(ValueError, match=match):
+            jax.eval_shape(lambda: jaxrot.average_rotations(*args, **kwargs))
+
+    r = jax.eval_shape(lambda: _rot(_cluster(4, 0.1, 0)))
+    r = Rotation._new(jnp.zeros(r.wxyz.shape))
+    raises("average_rotations.*empty", r[:0])
+    raises("average_rotations.*N >= 1", r[0])
+    raises("average_rotations.*weights", r, np.ones(3))
+    raises("average_rotations.*method", r, method="mean")
+
+
+# --------------------------------------------------------------------------------------
+# Derivatives: one program, implicit (jacfwd, jacrev, float32) and unrolled
+# --------------------------------------------------------------------------------------
+
+# Problems 0-1: six distinct samples; 2-3: the first three coincide (the median sits on
+# them, d_i = 0 for three samples at once); 4: all at the identity (d_i = 0 for all);
+# 5: a cluster around a half-turn.
+_Q6 = _cluster(6, 0.3, 8)
+DUP = np.concatenate([_Q6[:1], _Q6[:1], _Q6[:1], _Q6[3:]])
+DERIV_Q = np.stack(
+    [
+        _Q6,
+        _Q6,
+        DUP,
+        DUP,
+        np.tile([1.0, 0.0, 0.0, 0.0], (6, 1)),
+        _cluster(6, 0.3, 12, center=np.array([np.pi, 0.0, 0.0])),
+    ]
+)
+_RNG = np.random.default_rng(10)
+DERIV_W = _RNG.uniform(0.5, 1.5, 6)  # the same for every problem
+# Perturbations of the samples q_i + t q_i [0, u_i] (tangent to the unit sphere, so the
+# central difference does not see the O(t^2) change of |q_i|) and of the weights. Where
+# samples coincide they move together (the mean of separating coincident samples is not
+# differentiable: the median sits on them).
+_U = _RNG.normal(size=(6, 6, 3))
+_U[2:4, 1:3] = _U[2:4, :1]
+_U[4, :] = _U[4, :1]
+DIR_Q = np.asarray(jaxrot.quat_multiply(DERIV_Q, np.concatenate([0 * _U[..., :1], _U], -1)))
+DIR_W = _RNG.normal(size=(6, 6))
+SMOOTH = [0, 1, 4, 5]  # the problems without separating coincident samples
+H = 1e-6
+UNROLLED_STEPS = 200
+
+
+@fast_jit
+def _derivative_program(q0, w0, dq, dw):
+    # Every problem in one batch (tracing vmaps of custom derivatives is what costs here,
+    # so no vmap around the transformations): the Jacobians are block-diagonal over the
+    # problems, and the batch (q0, q0 + h dq, q0 - h dq) gives the central differences.
+    q3 = jnp.concatenate([q0, q0 + H * dq, q0 - H * dq])
+    w3 = jnp.concatenate([w0, w0 + H * dw, w0 - H * dw])
+    p = len(q0)
+    res = {}
+    for m in ITERATIVE:
+
+        def mean(q, w, m=m):
+            x = jaxrot.average_rotations(_rot(q), w, method=m).wxyz
+            return x, x
+
+        def unrolled(q, w, m=m):
+            return jax.vmap(lambda q, w: average_quats(q, w, m, UNROLLED_STEPS, implicit=False))(
+                q, w
+            )
+
+        fwd, vals = jax.jacfwd(mean, (0, 1), has_aux=True)(q3, w3)
+        f32 = (q0.astype(jnp.float32), w0.astype(jnp.float32))
+        val32, along32 = jax.jvp(
+            lambda q, w: mean(q, w)[0], f32, (dq.astype(f32[0].dtype), dw.astype(f32[1].dtype))
+        )
+        res[m] = {
+            "fwd": (fwd[0][:p, :, :p], fwd[1][:p, :, :p]),
+            "fd": (vals[p : 2 * p] - vals[2 * p :]) / (2 * H),
+            "rev": jax.jacrev(mean, (0, 1), has_aux=True)(q0, w0)[0],
+            "val": vals[:p],
+            "val32": val32,
+            "along32": along32,
+            "unrolled": jax.jvp(unrolled, (q0, w0), (dq, dw))[1],
+        }
+    return res
+
+
+def _blocks(jac):
+    """The diagonal blocks (P, 4, N, 4) and (P, 4, N) of Jacobians over a batch of P."""
+    p = np.arange(jac[0].shape[0])
+    return jac[0][p, :, p], jac[1][p, :, p]
+
+
+@pytest.fixture(scope="module")
+def derivs():
+    w = np.broadcast_to(DERIV_W, DIR_W.shape)
+    out = jax.device_get(_derivative_program(DERIV_Q, w, DIR_Q, DIR_W))
+    for d in out.values():
+        d["fwd"], d["rev"] = _blocks(d["fwd"]), _blocks(d["rev"])
+        d["along"] = _along(d["fwd"], DIR_Q, DIR_W)
+    return out
+
+
+def _along(jac, dq, dw):
+    """The Jacobians (P, 4, N, 4) and (P, 4, N) applied to the directions (dq, dw)."""
+    return np.einsum("pink,pnk->pi", jac[0], dq) + np.einsum("pin,pn->pi", jac[1], dw)
+
+
+def test_implicit_derivatives_match_finite_differences(derivs):
+    for m in ITERATIVE:
+        d = derivs[m]
+        for j in (*d["fwd"], *d["rev"]):
+            assert np.all(np.isfinite(j)), m
+        assert_close(d["along"], d["fd"], 1e-6, m)
+
+
+def test_jacfwd_and_jacrev_agree(derivs):
+    for m in ITERATIVE:
+        for fwd, rev in zip(derivs[m]["fwd"], derivs[m]["rev"], strict=True):
+            assert_close(fwd, rev, 1e-9, m)
+
+
+def test_implicit_derivatives_are_the_limit_of_the_unrolled_ones(derivs):
+    # The derivative (forward mode through the loop) of 200 unrolled steps, along the
+    # directions of the central differences. The robust mean's default steps (30 L1,
+    # then 30 IRLS) bring its problems 2-3 to 3e-8 of their fixed point.
+    for m in ITERATIVE:
+        assert_close(derivs[m]["along"], derivs[m]["unrolled"], 1e-7, m)
+
+
+def test_median_on_coincident_samples_follows_them(derivs):
+    # Problems 2-3: the median sits on samples 0-2, and stays there for small moves of
+    # the others and of the weights; it moves with the three (their mean tangent).
+    jq, jw = derivs["median"]["fwd"]
+    assert np.abs(jq[2:4, :, 3:]).max() < 1e-12 and np.abs(jw[2:4]).max() < 1e-12
+    # Each of the three in proportion to its weight (the weighted mean of their tangents).
+    per_weight = jq[2:4, :, :3] / DERIV_W[:3, None]
+    assert_close(per_weight, np.broadcast_to(per_weight[:, :, :1], per_weight.shape), 1e-12)
+    assert np.abs(per_weight).max() > 0.1
+
+
+def test_float32_values_and_derivatives(derivs):
+    for m in ITERATIVE:
+        d = derivs[m]
+        assert d["val32"].dtype == np.float32 and d["along32"].dtype == np.float32, m
+        assert_close(d["val32"], d["val"], 1e-5, m)
+        assert np.all(np.isfinite(d["along32"])), m
+        assert_close(d["along32"], d["along"], 1e-3, m)
