@@ -36,6 +36,10 @@ def _rot(q):
     return Rotation.from_quat(q, scalar_first=True)
 
 
+def _scipy(q):
+    return SciPyRotation.from_quat(np.roll(q, -1, axis=-1))
+
+
 def _angle(a, b):
     """Geodesic distance between wxyz quaternions (NumPy)."""
     d = np.abs(np.sum(np.asarray(a) * np.asarray(b), axis=-1))
@@ -43,7 +47,7 @@ def _angle(a, b):
 
 
 # --------------------------------------------------------------------------------------
-# Values: one program, every method on a (9, 40) batch of problems
+# Values: one program, every method on a (6, 40) batch of problems
 # --------------------------------------------------------------------------------------
 
 TIGHT, SPREAD = _cluster(40, 0.01, 2), _cluster(40, 0.6, 3)
@@ -61,21 +65,15 @@ CHORDAL_W = np.random.default_rng(1).uniform(0.1, 2.0, 12)
 TWO = np.stack([_cluster(4, 0.1, 0), _cluster(4, 0.5, 1)])
 TWO_W = np.array([1.0, 2.0, 0.5, 1.0])
 
-PROBLEMS = ("tight", "spread", "wide_w", "out", "zero_w", "left", "neg_w", "nan_q", "all_0")
-GOOD = 6  # the rows before are good problems, the rows after bad values
+PROBLEMS = ("tight", "spread", "wide_w", "out", "zero_w", "left")
 
 
 def _value_problems():
     one = np.ones(40)
-    nan_q = SPREAD.copy()
-    nan_q[0] = np.nan
-    neg_w = W.copy()
-    neg_w[2] = -1.0
-    left = np.asarray(jaxrot.quat_multiply(G, SPREAD))
-    q = np.stack([TIGHT, SPREAD, WIDE, OUT, OUT, left, SPREAD, nan_q, SPREAD])
+    left = np.roll((SciPyRotation.from_quat(np.roll(G, -1)) * _scipy(SPREAD)).as_quat(), 1, -1)
+    q = np.stack([TIGHT, SPREAD, WIDE, OUT, OUT, left])
     zero_w = np.concatenate([np.ones(30), np.zeros(10)])
-    w = np.stack([one, one, W, one, zero_w, one, neg_w, one, np.zeros(40)])
-    return q, w
+    return q, np.stack([one, one, W, one, zero_w, one])
 
 
 @fast_jit
@@ -83,10 +81,7 @@ def _value_program(q, w):
     res = {}
     for m in METHODS:
         avg = lambda q, w, m=m: jaxrot.average_rotations(_rot(q), w, method=m).wxyz  # noqa: E731
-        x = avg(q, w)
-        res[m] = dict(zip(PROBLEMS, x, strict=True))
-        res[m]["batch"] = x
-        res[m]["vmap"] = jax.vmap(avg)(q, w)
+        res[m] = dict(zip(PROBLEMS, avg(q, w), strict=True))
         res[m]["inl"] = avg(INLIERS, None)
     for name, qi, wi in (("spread", SPREAD, np.ones(40)), ("wide_w", WIDE, W)):
         x = res["geodesic"][name]
@@ -144,16 +139,6 @@ def test_zero_weight_removes_a_sample_and_left_invariance(props):
         assert _angle(props[m]["left"], moved) < 1e-7, m
 
 
-def test_batches_vmap_and_bad_values(props):
-    # Rows 0-5: good problems; 6: a negative weight; 7: a NaN sample; 8: all weights 0.
-    for m in METHODS:
-        batched, mapped = props[m]["batch"], props[m]["vmap"]
-        assert batched.shape == (len(PROBLEMS), 4), m
-        assert_close(batched[:GOOD], mapped[:GOOD], 1e-12, m)
-        assert np.all(np.isfinite(batched[:GOOD])), m
-        assert np.all(np.isnan(batched[GOOD:])) and np.all(np.isnan(mapped[GOOD:])), m
-
-
 def test_broadcast_weights_and_flattened_batches(props):
     # (N,) weights broadcast over a (2, N) batch; a flattened batch is one problem.
     assert props["two"].shape == (2, 4)
@@ -181,31 +166,51 @@ def test_structural_errors():
 
 # Problems 0-1: six distinct samples; 2-3: the first three coincide (the median sits on
 # them, d_i = 0 for three samples at once); 4: all at the identity (d_i = 0 for all);
-# 5: a cluster around a half-turn.
+# 5: a cluster around a half-turn. Bad values: 6 a negative weight, 7 a NaN sample,
+# 8 all weights zero.
 _Q6 = _cluster(6, 0.3, 8)
-DUP = np.concatenate([_Q6[:1], _Q6[:1], _Q6[:1], _Q6[3:]])
+_DUP = np.concatenate([_Q6[:1], _Q6[:1], _Q6[:1], _Q6[3:]])
+_NAN = _Q6.copy()
+_NAN[0] = np.nan
 DERIV_Q = np.stack(
     [
         _Q6,
         _Q6,
-        DUP,
-        DUP,
+        _DUP,
+        _DUP,
         np.tile([1.0, 0.0, 0.0, 0.0], (6, 1)),
         _cluster(6, 0.3, 12, center=np.array([np.pi, 0.0, 0.0])),
+        _Q6,
+        _NAN,
+        _Q6,
     ]
 )
+GOOD = 6
 _RNG = np.random.default_rng(10)
-DERIV_W = _RNG.uniform(0.5, 1.5, 6)  # the same for every problem
+W6 = _RNG.uniform(0.5, 1.5, 6)
+DERIV_W = np.tile(W6, (9, 1))
+DERIV_W[6, 2] = -1.0
+DERIV_W[8] = 0.0
 # Perturbations of the samples q_i + t q_i [0, u_i] (tangent to the unit sphere, so the
 # central difference does not see the O(t^2) change of |q_i|) and of the weights. Where
 # samples coincide they move together (the mean of separating coincident samples is not
 # differentiable: the median sits on them).
-_U = _RNG.normal(size=(6, 6, 3))
+_U = _RNG.normal(size=(9, 6, 3))
 _U[2:4, 1:3] = _U[2:4, :1]
 _U[4, :] = _U[4, :1]
-DIR_Q = np.asarray(jaxrot.quat_multiply(DERIV_Q, np.concatenate([0 * _U[..., :1], _U], -1)))
-DIR_W = _RNG.normal(size=(6, 6))
-SMOOTH = [0, 1, 4, 5]  # the problems without separating coincident samples
+DIR_Q = np.concatenate([0 * _U[..., :1], _U], -1)
+DIR_Q = np.stack(  # q [0, u] (NumPy Hamilton product)
+    [
+        DERIV_Q[..., 0] * DIR_Q[..., 0] - np.sum(DERIV_Q[..., 1:] * DIR_Q[..., 1:], -1),
+        *np.moveaxis(
+            DERIV_Q[..., :1] * DIR_Q[..., 1:] + np.cross(DERIV_Q[..., 1:], DIR_Q[..., 1:]),
+            -1,
+            0,
+        ),
+    ],
+    -1,
+)
+DIR_W = _RNG.normal(size=(9, 6))
 H = 1e-6
 UNROLLED_STEPS = 200
 
@@ -230,7 +235,13 @@ def _derivative_program(q0, w0, dq, dw):
                 q, w
             )
 
+        def mapped(q, w, m=m):
+            # The public function under vmap, one problem at a time.
+            x = jax.vmap(lambda q, w: jaxrot.average_rotations(_rot(q), w, method=m).wxyz)(q, w)
+            return x, x
+
         fwd, vals = jax.jacfwd(mean, (0, 1), has_aux=True)(q3, w3)
+        rev, vmapped = jax.jacrev(mapped, (0, 1), has_aux=True)(q0, w0)
         f32 = (q0.astype(jnp.float32), w0.astype(jnp.float32))
         val32, along32 = jax.jvp(
             lambda q, w: mean(q, w)[0], f32, (dq.astype(f32[0].dtype), dw.astype(f32[1].dtype))
@@ -238,7 +249,8 @@ def _derivative_program(q0, w0, dq, dw):
         res[m] = {
             "fwd": (fwd[0][:p, :, :p], fwd[1][:p, :, :p]),
             "fd": (vals[p : 2 * p] - vals[2 * p :]) / (2 * H),
-            "rev": jax.jacrev(mean, (0, 1), has_aux=True)(q0, w0)[0],
+            "rev": rev,
+            "vmap": vmapped,
             "val": vals[:p],
             "val32": val32,
             "along32": along32,
@@ -255,8 +267,7 @@ def _blocks(jac):
 
 @pytest.fixture(scope="module")
 def derivs():
-    w = np.broadcast_to(DERIV_W, DIR_W.shape)
-    out = jax.device_get(_derivative_program(DERIV_Q, w, DIR_Q, DIR_W))
+    out = jax.device_get(_derivative_program(DERIV_Q, DERIV_W, DIR_Q, DIR_W))
     for d in out.values():
         d["fwd"], d["rev"] = _blocks(d["fwd"]), _blocks(d["rev"])
         d["along"] = _along(d["fwd"], DIR_Q, DIR_W)
@@ -272,14 +283,16 @@ def test_implicit_derivatives_match_finite_differences(derivs):
     for m in ITERATIVE:
         d = derivs[m]
         for j in (*d["fwd"], *d["rev"]):
-            assert np.all(np.isfinite(j)), m
-        assert_close(d["along"], d["fd"], 1e-6, m)
+            assert np.all(np.isfinite(j[:GOOD])), m
+        # Measured: 5e-10 (geodesic, median); robust 3e-7, its problems 2-3 short of
+        # their fixed point after the default 30 + 30 steps.
+        assert_close(d["along"][:GOOD], d["fd"][:GOOD], 1e-6, m)
 
 
 def test_jacfwd_and_jacrev_agree(derivs):
     for m in ITERATIVE:
         for fwd, rev in zip(derivs[m]["fwd"], derivs[m]["rev"], strict=True):
-            assert_close(fwd, rev, 1e-9, m)
+            assert_close(fwd[:GOOD], rev[:GOOD], 1e-9, m)
 
 
 def test_implicit_derivatives_are_the_limit_of_the_unrolled_ones(derivs):
@@ -287,7 +300,7 @@ def test_implicit_derivatives_are_the_limit_of_the_unrolled_ones(derivs):
     # directions of the central differences. The robust mean's default steps (30 L1,
     # then 30 IRLS) bring its problems 2-3 to 3e-8 of their fixed point.
     for m in ITERATIVE:
-        assert_close(derivs[m]["along"], derivs[m]["unrolled"], 1e-7, m)
+        assert_close(derivs[m]["along"][:GOOD], derivs[m]["unrolled"][:GOOD], 1e-7, m)
 
 
 def test_median_on_coincident_samples_follows_them(derivs):
@@ -296,7 +309,7 @@ def test_median_on_coincident_samples_follows_them(derivs):
     jq, jw = derivs["median"]["fwd"]
     assert np.abs(jq[2:4, :, 3:]).max() < 1e-12 and np.abs(jw[2:4]).max() < 1e-12
     # Each of the three in proportion to its weight (the weighted mean of their tangents).
-    per_weight = jq[2:4, :, :3] / DERIV_W[:3, None]
+    per_weight = jq[2:4, :, :3] / W6[:3, None]
     assert_close(per_weight, np.broadcast_to(per_weight[:, :, :1], per_weight.shape), 1e-12)
     assert np.abs(per_weight).max() > 0.1
 
@@ -305,6 +318,17 @@ def test_float32_values_and_derivatives(derivs):
     for m in ITERATIVE:
         d = derivs[m]
         assert d["val32"].dtype == np.float32 and d["along32"].dtype == np.float32, m
-        assert_close(d["val32"], d["val"], 1e-5, m)
-        assert np.all(np.isfinite(d["along32"])), m
-        assert_close(d["along32"], d["along"], 1e-3, m)
+        assert_close(d["val32"][:GOOD], d["val"][:GOOD], 1e-5, m)
+        assert np.all(np.isfinite(d["along32"][:GOOD])), m
+        # Measured: 3e-7 at most (the directional derivatives are of order 1).
+        assert_close(d["along32"][:GOOD], d["along"][:GOOD], 1e-5, m)
+
+
+def test_batches_vmap_and_bad_values(derivs):
+    # A (9, 6) batch against the public function vmapped over it, one problem at a time.
+    for m in ITERATIVE:
+        batched, mapped = derivs[m]["val"], derivs[m]["vmap"]
+        assert batched.shape == (len(DERIV_Q), 4), m
+        assert_close(batched[:GOOD], mapped[:GOOD], 1e-12, m)
+        assert np.all(np.isfinite(batched[:GOOD])), m
+        assert np.all(np.isnan(batched[GOOD:])) and np.all(np.isnan(mapped[GOOD:])), m

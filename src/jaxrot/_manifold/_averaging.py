@@ -43,9 +43,19 @@ def average_rotations(
     the estimate coincides with. All are left-invariant:
     `average_rotations(g * r) == g * average_rotations(r)`.
 
-    Derivatives (with respect to the rotations' quaternions and the weights) are those of
-    the unrolled iteration, a fixed number of steps (not implicit derivatives at the
-    fixed point): finite, also where the median sits on samples.
+    Derivatives (with respect to the rotations' quaternions, the weights and, for the
+    robust mean, through its default loss scale) are implicit: those of the fixed point
+    $\sum_i a_i v_i = 0$ of each iteration ($a_i = w_i$, $w_i/d_i$ or
+    $w_i \rho'(d_i)/d_i$), by the implicit function theorem in the tangent
+    $x \exp(\epsilon)$, not of the unrolled steps; `jax.jvp`, `jax.grad`, `jacfwd` and
+    `jacrev` all work. They are exact where the iteration has converged (an iterate short
+    of its fixed point gets the fixed point's derivative at the iterate). Where the
+    median sits on samples ($d_j \le \sqrt{\varepsilon}$) the Weiszfeld condition is
+    not differentiable: the derivative returned is that of the median staying on them,
+    which it does for small moves while their weight exceeds the pull of the others,
+    $\sum_{j \in C} w_j > |\sum_{i \notin C} w_i v_i / d_i|$: $x$ moves with the weighted mean
+    tangent of the coincident samples, not with the others or the weights (finite; exact
+    where the coincident samples move together).
 
     **Arguments:**
 
@@ -55,7 +65,8 @@ def average_rotations(
       rotation (no error under `jit`). A zero weight removes its sample.
     - `method`: `"chordal"`, `"geodesic"`, `"median"` or `"robust"`.
     - `iterations`: steps of the iterative methods (default 20 geodesic, 60 median;
-      robust: 30 Weiszfeld steps, then 30 IRLS steps).
+      robust: 30 Weiszfeld steps, then 30 IRLS steps); `0` gives the chordal mean, with
+      its own derivatives.
     - `loss`: the robust loss, `"cauchy"` (default; $\rho(r) = \tfrac{c^2}{2}
       \log(1 + r^2/c^2)$) or `"huber"`.
     - `loss_scale`: the loss scale $c$ in radians; default $c = k\, \hat\sigma$ with
