@@ -191,8 +191,9 @@ W6 = _RNG.uniform(0.5, 1.5, 6)
 DERIV_W = np.tile(W6, (9, 1))
 DERIV_W[6, 2] = -1.0
 DERIV_W[8] = 0.0
-# Perturbations of the samples q_i + t q_i [0, u_i] (tangent to the unit sphere, so the
-# central difference does not see the O(t^2) change of |q_i|) and of the weights. Where
+# Perturbations of the samples q_i + t q_i [0, u_i] and of the weights. The samples go
+# in as they are (`Rotation._new`, no normalisation: fewer ops to compile); the means
+# do not depend on |q_i|, and the perturbation is tangent to the unit sphere anyway. Where
 # samples coincide they move together (the mean of separating coincident samples is not
 # differentiable: the median sits on them).
 _U = _RNG.normal(size=(9, 6, 3))
@@ -227,7 +228,7 @@ def _derivative_program(q0, w0, dq, dw):
     for m in ITERATIVE:
 
         def mean(q, w, m=m):
-            x = jaxrot.average_rotations(_rot(q), w, method=m).wxyz
+            x = jaxrot.average_rotations(Rotation._new(q), w, method=m).wxyz
             return x, x
 
         def unrolled(q, w, m=m):
@@ -237,7 +238,7 @@ def _derivative_program(q0, w0, dq, dw):
 
         def mapped(q, w, m=m):
             # The public function under vmap, one problem at a time.
-            x = jax.vmap(lambda q, w: jaxrot.average_rotations(_rot(q), w, method=m).wxyz)(q, w)
+            x = jax.vmap(lambda q, w: mean(q, w)[0])(q, w)
             return x, x
 
         fwd, vals = jax.jacfwd(mean, (0, 1), has_aux=True)(q3, w3)
