@@ -119,5 +119,8 @@ def average_rotations(
     def one(qi, wi):
         return average_quats(qi, wi, method, iterations, loss, loss_scale)
 
+    if len(shape) == 1:
+        # One problem: no vmap to trace (a vmap of size 1 costs tracing and compile time).
+        return Rotation._new(one(q, w))
     out = jax.vmap(one)(q.reshape(-1, n, 4), w.reshape(-1, n))
     return Rotation._new(out.reshape(shape[:-1] + (4,)))
