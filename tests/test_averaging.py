@@ -218,9 +218,11 @@ UNROLLED_STEPS = 200
 
 @fast_jit
 def _derivative_program(q0, w0, dq, dw):
-    # Every problem in one batch (tracing vmaps of custom derivatives is what costs here,
-    # so no vmap around the transformations): the Jacobians are block-diagonal over the
-    # problems, and the batch (q0, q0 + h dq, q0 - h dq) gives the central differences.
+    # Per method four transformations, each over every problem at once (tracing and
+    # compiling them is what costs here): jacfwd of the batched call, on the batch
+    # (q0, q0 + h dq, q0 - h dq) that also gives the central differences; jacrev of the
+    # call vmapped over the problems (the vmap check); a float32 jvp; the jvp of the
+    # unrolled steps. The Jacobians are block-diagonal over the problems.
     q3 = jnp.concatenate([q0, q0 + H * dq, q0 - H * dq])
     w3 = jnp.concatenate([w0, w0 + H * dw, w0 - H * dw])
     p = len(q0)

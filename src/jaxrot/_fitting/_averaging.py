@@ -114,8 +114,10 @@ def _tangent_of_samples(q, dq):
 
 @_refine.defjvp
 def _refine_jvp(kind, iterations, loss, primals, tangents):
-    r"""Implicit derivatives at the fixed point $x^*$ (implicit function theorem), in
-    closed form. With $A = \sum_i a_i$, $\delta = \sum_i a_i v_i / A$ is 0 at $x^*$:
+    r"""Implicit derivatives at the fixed point $x^*$ (implicit function theorem, as for
+    fixed-point solvers in Blondel et al. 2022, "Efficient and modular implicit
+    differentiation"), in closed form. With $A = \sum_i a_i$, $\delta = \sum_i a_i v_i /
+    A$ is 0 at $x^*$:
     $A\, d\delta = \sum_i \tilde M_i\, dv_i + \sum_i (v_i - \delta)\, \partial a_i = 0$
     with $\tilde M_i = a_i I + 2 a_i' (v_i - \delta) v_i^T$ ($a_i' = \partial a_i /
     \partial r_i^2$; $\partial a_i$ the change of $a_i$ with $w$ and $c$). Moving the
