@@ -11,18 +11,22 @@ into a scratch folder beside `conftest.py` of this folder, which puts jaxrot's
 
 Items that also pass when every one of those classes is a placeholder that raises (a
 control run) test SciPy's internals, not jaxrot: they are left out of the count, and
-reported. Every other item that does not pass must be listed, with its reason, in the table of
-`docs/scipy.md` between the markers `<!-- scipy-suite: start -->` and
-`<!-- scipy-suite: end -->` (a row per item id or pattern, `*` standing for any text).
-The run fails when an item fails that the table does not list, when a row matches no
-failing item (a stale row), or when the share of passing items is below
-`--min-pass-rate`.
+reported. The control's verdict is kept in `control.json` under a hash of what it
+depends on (SciPy's test files, this folder's conftest.py, the SciPy and NumPy versions)
+and run again only when that hash changes (or with `--rerun-control`). Every other item
+that does not pass must be listed, with its reason, in the table of `docs/scipy.md`
+between the markers `<!-- scipy-suite: start -->` and `<!-- scipy-suite: end -->` (a row
+per item id or pattern, `*` standing for any text). The run fails when an item fails
+that the table does not list, when a row matches no failing item (a stale row), or when
+the share of passing items is below `--min-pass-rate`.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import hashlib
+import json
 import os
 import pathlib
 import re
@@ -42,12 +46,38 @@ FILES = (
     "test_rigid_transform.py",
 )
 START, END = "<!-- scipy-suite: start -->", "<!-- scipy-suite: end -->"
+# The control run's verdict (the items that pass with every class a placeholder), kept
+# with a key that hashes everything it depends on: SciPy's four test files, this folder's
+# conftest.py (the placeholders), and the SciPy and NumPy versions. A run with another
+# key runs the control again and rewrites the file. It saves CI the control run (about
+# 75 CPU-s on the 2-core machine, 2026-12-24).
+CONTROL_CACHE = HERE / "control.json"
 
 
 def scipy_test_dir() -> pathlib.Path:
     import scipy.spatial.transform
 
     return pathlib.Path(scipy.spatial.transform.__file__).resolve().parent / "tests"
+
+
+def control_key() -> str:
+    """The hash of what the control run's outcome depends on (not on jaxrot)."""
+    import numpy
+    import scipy
+
+    h = hashlib.sha256(f"scipy {scipy.__version__} numpy {numpy.__version__}".encode())
+    for name in FILES:
+        h.update((scipy_test_dir() / name).read_bytes())
+    h.update((HERE / "conftest.py").read_bytes())
+    return h.hexdigest()
+
+
+def cached_control(key: str) -> list[str] | None:
+    try:
+        cache = json.loads(CONTROL_CACHE.read_text())
+    except (OSError, ValueError):
+        return None
+    return cache["internal"] if cache.get("key") == key else None
 
 
 def known_failures(text: str) -> list[tuple[str, str]]:
@@ -128,15 +158,38 @@ def main(argv=None) -> int:
     parser.add_argument("--min-pass-rate", type=float, default=0.98)
     parser.add_argument("--keep", type=pathlib.Path, help="run in this folder and keep it")
     parser.add_argument("-k", dest="keyword", help="pytest -k expression (a partial run)")
+    parser.add_argument(
+        "--rerun-control", action="store_true", help="run the control even if its cache is valid"
+    )
+    parser.add_argument(
+        "--control-only", action="store_true", help="run the control, write its cache, stop"
+    )
     args = parser.parse_args(argv)
     extra = ["-k", args.keyword] if args.keyword else []
+    key = control_key()
+    if args.control_only:
+        with tempfile.TemporaryDirectory() as tmp:
+            control = run(pathlib.Path(tmp), [], control=True)
+        internal = sorted(i for i, o in control.items() if o == "passed")
+        CONTROL_CACHE.write_text(json.dumps({"key": key, "internal": internal}, indent=1) + "\n")
+        print(f"control run: {len(internal)} items pass without jaxrot's classes")
+        return 0
+    internal = None if args.rerun_control or args.keyword else cached_control(key)
     with tempfile.TemporaryDirectory() as tmp:
         work = args.keep or pathlib.Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
         result = run(work, extra, control=False)
-        control = run(work, extra, control=True)
-    # Items that pass with every class a placeholder test SciPy's internals: not counted.
-    internal = sorted(i for i, o in control.items() if o == "passed")
+        if internal is None:
+            control = run(work, extra, control=True)
+            # Items that pass with every class a placeholder test SciPy's internals: not
+            # counted.
+            internal = sorted(i for i, o in control.items() if o == "passed")
+            if not args.keyword:
+                CONTROL_CACHE.write_text(
+                    json.dumps({"key": key, "internal": internal}, indent=1) + "\n"
+                )
+        else:
+            print(f"control run: its verdict is cached ({CONTROL_CACHE.name}, key {key[:12]})")
     result = {i: o for i, o in result.items() if i not in internal}
 
     rows = known_failures(DOC.read_text())
