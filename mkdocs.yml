@@ -75,6 +75,7 @@ nav:
       - MRPs, Davenport angles, shortest arc: mrp_davenport.md
   - Rotation objects (SciPy's interface): rotation.md
   - Rigid transforms and SE(3): rigid_transform.md
+  - "Lie groups: SO(2), SE(2), SO(3), SE(3), Sim(3)": lie.md
   - Optimising over rotations (jaxrot.manifold): manifold.md
   - Coming from SciPy: scipy.md
   - Choosing a parameterisation: choosing.md

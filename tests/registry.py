@@ -62,6 +62,21 @@ def _transform(rng, shape):
     return np.concatenate([top, np.broadcast_to([[0.0, 0.0, 0.0, 1.0]], shape + (1, 4))], -2)
 
 
+def _sim3(rng, shape):
+    """4x4 similarities [[s R, t], [0, 0, 0, 1]], s in [0.5, 2]."""
+    T = _transform(rng, shape)
+    T[..., :3, :3] *= rng.uniform(0.5, 2.0, size=shape + (1, 1))
+    return T
+
+
+def _se2(rng, shape):
+    """3x3 rigid motions of the plane [[R, t], [0, 0, 1]]."""
+    top = np.concatenate(
+        [_so2(rng.uniform(-3, 3, size=shape)), rng.normal(size=shape + (2, 1))], -1
+    )
+    return np.concatenate([top, np.broadcast_to([[0.0, 0.0, 1.0]], shape + (1, 3))], -2)
+
+
 def _so2(a):
     c, s = np.cos(a), np.sin(a)
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
@@ -101,6 +116,10 @@ KINDS = {
     # SE(3): tangent vectors (rho, phi), rotation angles below pi, and 4x4 transforms.
     "tangent": Kind((6,), lambda rng, s: rng.uniform(-1.5, 1.5, size=s + (6,))),
     "transform": Kind((4, 4), _transform),
+    # Sim(3): tangent vectors (rho, phi, sigma) and 4x4 similarities; SE(2): 3x3 transforms.
+    "sim3_tangent": Kind((7,), lambda rng, s: rng.uniform(-1.5, 1.5, size=s + (7,))),
+    "similarity": Kind((4, 4), _sim3),
+    "se2_transform": Kind((3, 3), _se2),
     # A time series of angular velocities, one per step (T = 5).
     "omegas": Kind((5, 3), lambda rng, s: rng.normal(size=s + (5, 3))),
     # Davenport axes (rows): consecutive ones orthogonal.
@@ -201,6 +220,7 @@ F33, F3, F4, F = (3, 3), (3,), (4,), ()
 JACOBIAN_BATCHES = "batches: test_jacobian::test_batch_shapes_jit_vmap_and_dtypes"
 FIT_BATCHES = "batches: test_fitting_classes::test_batch_shapes"
 SE3 = "batches: test_se3::test_batches_jit_vmap_and_float32"
+LIE = "batches: test_lie_groups::test_batches_jit_vmap_and_float32"
 KINEMATICS_BATCHES = "batches: test_kinematics::test_integrator_gradients_batches_and_bad_values"
 
 ENTRIES = [
@@ -334,6 +354,60 @@ ENTRIES = [
     Entry("euler_near_gimbal_lock", (E(),), (F,), out="bool", batch=False, note=KINEMATICS_BATCHES),
     Entry("se3_exp", (_a("tangent", "tangent", "(..., 6)"),), ((4, 4),), batch=False, note=SE3),
     Entry("se3_log", (_a("T", "transform", "(..., 4, 4)"),), ((6,),), batch=False, note=SE3),
+    # Lie groups
+    *(
+        Entry(name, args, outputs, batch=False, note=LIE)
+        for name, args, outputs in (
+            ("so3_exp", (V(),), (F33,)),
+            ("so3_log", (R33(),), (F3,)),
+            ("so3_hat", (V(),), (F33,)),
+            ("so3_vee", (R33("S"),), (F3,)),
+            ("so3_adjoint", (R33(),), (F33,)),
+            ("se3_hat", (_a("tangent", "tangent", "(..., 6)"),), ((4, 4),)),
+            ("se3_vee", (_a("X", "transform", "(..., 4, 4)"),), ((6,),)),
+            ("se3_adjoint", (_a("T", "transform", "(..., 4, 4)"),), ((6, 6),)),
+            ("se3_ad", (_a("tangent", "tangent", "(..., 6)"),), ((6, 6),)),
+            *(
+                (f"se3_{side}_jacobian{inv}", (_a("tangent", "tangent", "(..., 6)"),), ((6, 6),))
+                for side in ("left", "right")
+                for inv in ("", "_inv")
+            ),
+            ("sim3_exp", (_a("tangent", "sim3_tangent", "(..., 7)"),), ((4, 4),)),
+            ("sim3_log", (_a("T", "similarity", "(..., 4, 4)"),), ((7,),)),
+            ("sim3_hat", (_a("tangent", "sim3_tangent", "(..., 7)"),), ((4, 4),)),
+            ("sim3_vee", (_a("X", "similarity", "(..., 4, 4)"),), ((7,),)),
+            ("sim3_adjoint", (_a("T", "similarity", "(..., 4, 4)"),), ((7, 7),)),
+            *(
+                (
+                    f"sim3_{side}_jacobian{inv}",
+                    (_a("tangent", "sim3_tangent", "(..., 7)"),),
+                    ((7, 7),),
+                )
+                for side in ("left", "right")
+                for inv in ("", "_inv")
+            ),
+            ("so2_exp", (ANGLE("theta"),), ((2, 2),)),
+            ("so2_log", (SO2(),), (F,)),
+            ("so2_hat", (ANGLE("theta"),), ((2, 2),)),
+            ("so2_vee", (_a("X", "so2", "(..., 2, 2)"),), (F,)),
+            ("so2_adjoint", (SO2(),), (F,)),
+            *(
+                (f"so2_{side}_jacobian{inv}", (ANGLE("theta"),), (F,))
+                for side in ("left", "right")
+                for inv in ("", "_inv")
+            ),
+            ("se2_exp", (_a("tangent", "angles", "(..., 3)"),), (F33,)),
+            ("se2_log", (_a("T", "se2_transform", "(..., 3, 3)"),), (F3,)),
+            ("se2_hat", (_a("tangent", "angles", "(..., 3)"),), (F33,)),
+            ("se2_vee", (_a("X", "se2_transform", "(..., 3, 3)"),), (F3,)),
+            ("se2_adjoint", (_a("T", "se2_transform", "(..., 3, 3)"),), (F33,)),
+            *(
+                (f"se2_{side}_jacobian{inv}", (_a("tangent", "angles", "(..., 3)"),), (F33,))
+                for side in ("left", "right")
+                for inv in ("", "_inv")
+            ),
+        )
+    ),
     Entry("singular_values", (_a("J", "jacobian"),), (F3,), batch=False, note=JACOBIAN_BATCHES),
     Entry(
         "numerical_rank",

@@ -1,7 +1,8 @@
-"""SO(3) tangent Jacobians in closed form: `so3_left_jacobian`, `so3_right_jacobian` and
-their inverses (Chirikjian 2011, "Stochastic Models, Information Theory, and Lie Groups",
-vol. 2; Barfoot 2017, "State Estimation for Robotics", ch. 7), with the small-angle series
-of `_numerics._safe`.
+"""SO(3) as a Lie group on arrays: exp and log (thin names for `rotvec_to_matrix` and
+`matrix_to_rotvec`), hat, vee, the adjoint, and the tangent Jacobians in closed form,
+`so3_left_jacobian`, `so3_right_jacobian` and their inverses (Chirikjian 2011,
+"Stochastic Models, Information Theory, and Lie Groups", vol. 2; Barfoot 2017, "State
+Estimation for Robotics", ch. 7), with the small-angle series of `_numerics._safe`.
 
 Conventions: a rotation vector `v` is the tangent vector of `exp(skew(v))`; left means
 the perturbation acts in the space frame, `exp((v + d)^) ~ exp((J_l(v) d)^) exp(v^)`, right
@@ -13,9 +14,112 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._numerics._checks import Flag, RealArrayLike, radians_input
+from .._numerics._checks import Flag, RealArrayLike, check_flag, float_input, radians_input
 from .._numerics._safe import half_cot_term, one_minus_cos_over_sq, theta_minus_sin_over_cube
-from .._representations._linalg import skew
+from .._representations._axis_angle import matrix_to_rotvec, rotvec_to_matrix
+from .._representations._linalg import skew, vee
+
+
+def so3_exp(v: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3 3"]:
+    r"""The exponential map of SO(3): the rotation matrix of a rotation vector.
+
+    $$\exp(\hat v) = I + \frac{\sin\theta}{\theta} S_v + \frac{1 - \cos\theta}{\theta^2} S_v^2,
+    \qquad \theta = |v|,$$
+
+    the matrix exponential of `so3_hat(v)`: `so3_exp(v) == expm(so3_hat(v))`, and the
+    same function as [`jaxrot.rotvec_to_matrix`][] (`so3_exp(v) == rotvec_to_matrix(v)`),
+    under the group's name. Finite values and derivatives at every `v`, 0 included.
+
+    **Arguments:**
+
+    - `v`: rotation vectors (tangent vectors), shape `(..., 3)`.
+    - `degrees`: whether |v| is in degrees:
+      `so3_exp(v, degrees=True) == so3_exp(v * pi / 180)`.
+
+    **Returns:**
+
+    Rotation matrices, shape `(..., 3, 3)`.
+    """
+    degrees = check_flag("so3_exp", "degrees", degrees)
+    return rotvec_to_matrix(float_input("so3_exp", "v", v, (3,)), degrees=degrees)
+
+
+def so3_log(R: RealArrayLike, *, degrees: Flag = False) -> Float[Array, "*batch 3"]:
+    r"""The logarithm of SO(3): the rotation vector of a rotation matrix, $|v| \le \pi$.
+
+    $$\exp(\widehat{\log R}) = R, \qquad \log(\exp(\hat v)) = v \quad (|v| < \pi),$$
+
+    the same function as [`jaxrot.matrix_to_rotvec`][] (`so3_log(R) ==
+    matrix_to_rotvec(R)`): accurate at every angle, π included, where the vector has its
+    first non-zero component positive; finite derivatives at the identity.
+
+    **Arguments:**
+
+    - `R`: rotation matrices, shape `(..., 3, 3)`.
+    - `degrees`: whether to return |v| in degrees:
+      `so3_log(R, degrees=True) == so3_log(R) * 180 / pi`.
+
+    **Returns:**
+
+    Rotation vectors, shape `(..., 3)`.
+    """
+    degrees = check_flag("so3_log", "degrees", degrees)
+    return matrix_to_rotvec(float_input("so3_log", "R", R, (3, 3)), degrees=degrees)
+
+
+def so3_hat(v: RealArrayLike) -> Float[Array, "*batch 3 3"]:
+    r"""The hat map of SO(3): the skew-symmetric matrix of a tangent vector.
+
+    $$\hat v = S_v = \begin{bmatrix} 0 & -v_3 & v_2 \\ v_3 & 0 & -v_1 \\
+    -v_2 & v_1 & 0 \end{bmatrix}, \qquad \hat v\, u = v \times u,$$
+
+    the same as [`jaxrot.skew`][]: `so3_hat(v) == skew(v)`, `so3_vee(so3_hat(v)) == v`.
+
+    **Arguments:**
+
+    - `v`: tangent vectors, shape `(..., 3)`.
+
+    **Returns:**
+
+    Skew-symmetric matrices, shape `(..., 3, 3)`.
+    """
+    return skew(float_input("so3_hat", "v", v, (3,)))
+
+
+def so3_vee(S: RealArrayLike) -> Float[Array, "*batch 3"]:
+    r"""The vee map of SO(3), the inverse of [`jaxrot.so3_hat`][]: `so3_vee(so3_hat(v)) == v`.
+
+    $$\operatorname{vee}(S) = \tfrac12 (S_{32} - S_{23},\ S_{13} - S_{31},\ S_{21} - S_{12}),$$
+
+    the same as [`jaxrot.vee`][] (the antisymmetric part is read: `so3_vee(S) ==
+    so3_vee((S - S.T) / 2)`).
+
+    **Arguments:**
+
+    - `S`: matrices, shape `(..., 3, 3)`.
+
+    **Returns:**
+
+    Tangent vectors, shape `(..., 3)`.
+    """
+    return vee(float_input("so3_vee", "S", S, (3, 3)))
+
+
+def so3_adjoint(R: RealArrayLike) -> Float[Array, "*batch 3 3"]:
+    r"""The adjoint matrix of SO(3), which is the rotation itself: $\mathrm{Ad}_R = R$.
+
+    $$R\, \hat v\, R^T = \widehat{(\mathrm{Ad}_R\, v)} = \widehat{R v},
+    \qquad R \exp(\hat v) = \exp(\widehat{R v})\, R.$$
+
+    **Arguments:**
+
+    - `R`: rotation matrices, shape `(..., 3, 3)`.
+
+    **Returns:**
+
+    `Ad_R = R`, shape `(..., 3, 3)`.
+    """
+    return float_input("so3_adjoint", "R", R, (3, 3))
 
 
 def _so3_parts(fn: str, v, degrees):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
+import jax
 import jax.numpy as jnp
 
 from ._tolerances import compute_dtype, taylor_threshold
@@ -206,6 +207,11 @@ _SERIES = {
     "half_cot": (lambda k: abs(_B[2 * k + 2]) / _F(2 * k + 2), 6.25, (15, 26)),
     # atan(x)/x in u = x^2
     "atan": (lambda k: Fraction((-1) ** k, 2 * k + 1), 0.2, (16, 28)),
+    # (t^2/2 + cos t - 1)/t^4 and (2t - 3 sin t + t cos t)/(2 t^5): the coefficients of
+    # Barfoot's Q block (SE(3) Jacobians). Their exact forms cancel like 12/u and 180/u^2
+    # (relative), so they switch late, at u = 16.
+    "cos_fourth": (lambda k: Fraction((-1) ** k, _F(2 * k + 4)), 16.0, (12, 17)),
+    "sin_fifth": (lambda k: Fraction((-1) ** k * (k + 1), _F(2 * k + 5)), 16.0, (12, 17)),
 }
 
 
@@ -310,6 +316,74 @@ def half_cot_term(theta2):
         return (1.0 - h * c / s) / t2
 
     return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
+
+
+def cos_fourth_term(theta2):
+    r"""(θ²/2 + cos θ - 1)/θ⁴ as a function of θ²: the second coefficient of Barfoot's Q
+    block of the SE(3) Jacobians (Barfoot 2017, eq. 7.86).
+
+    Taylor series 1/24 - θ²/720 + ... below θ² = 16, (θ²/2 - 2 sin²(θ/2))/θ⁴ above.
+    """
+    coefficients, switch = _series("cos_fourth", theta2.dtype)
+
+    def exact(t2):
+        s = sin(0.5 * jnp.sqrt(t2))
+        return (0.5 * t2 - 2.0 * s * s) / (t2 * t2)
+
+    return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
+
+
+def sin_fifth_term(theta2):
+    r"""(2θ - 3 sin θ + θ cos θ)/(2θ⁵) as a function of θ²: the third coefficient of
+    Barfoot's Q block of the SE(3) Jacobians (Barfoot 2017, eq. 7.86).
+
+    Taylor series 1/120 - θ²/2520 + ... below θ² = 16, the exact form above.
+    """
+    coefficients, switch = _series("sin_fifth", theta2.dtype)
+
+    def exact(t2):
+        t = jnp.sqrt(t2)
+        s, c = sincos(t)
+        return (2.0 * t - 3.0 * s + t * c) / (2.0 * t2 * t2 * t)
+
+    return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
+
+
+# phi_1(M) = sum_k M^k / (k + 1)! by Taylor series and scaling and squaring, unrolled: no
+# while loop, no cond and no LAPACK call. jax.scipy.linalg.expm (a scan over conds after a
+# solve) hung XLA:CPU now and then in large programs compiled with the suite's options.
+_PHI1_TERMS = 16  # |X| <= 1/2 after scaling: 2^-16 / 17! < 1e-20
+_PHI1_DOUBLINGS = 12  # up to |X| = 2^11 before scaling
+
+
+def phi1_and_exp(M, size):
+    """`(phi_1(M), exp(M))` for square matrices `M`, with phi_1(M) = sum_k M^k/(k+1)! =
+    int_0^1 exp(u M) du, loop-free and smooth.
+
+    `size` (shape `M.shape[:-2]`) bounds the part of |M| that the series has to converge
+    for: |M| itself, or less where M = D + N with N nilpotent and only the terms linear
+    in N matter (the rho blocks of the Sim(3) adjoint, whose series converge with D's).
+    M is scaled by 2^-s to |X| <= 1/2, where a Taylor series of 16 terms is exact to
+    rounding, and doubled back s times by phi_1(2X) = phi_1(X) (exp(X) + I) / 2,
+    exp(2X) = exp(X)^2 (Higham 2008, "Functions of Matrices", sec. 10.7; Skaflestad and
+    Wright 2009, "The scaling and modified squaring method for matrix functions related
+    to the exponential"). Accurate for `size` up to 2^11.
+    """
+    n = M.shape[-1]
+    eye = jnp.broadcast_to(jnp.eye(n, dtype=M.dtype), M.shape)
+    # The number of doublings is piecewise constant: no derivative, and none through |M|
+    # (whose own derivative at 0 is NaN).
+    size = jax.lax.stop_gradient(size)
+    s = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(size, 1e-30) * 2.0)), 0, _PHI1_DOUBLINGS)
+    X = M * jnp.exp2(-s)[..., None, None]
+    P = eye / float(math.factorial(_PHI1_TERMS + 1))
+    for k in range(_PHI1_TERMS - 1, -1, -1):
+        P = eye / float(math.factorial(k + 1)) + X @ P
+    E = eye + X @ P
+    for i in range(_PHI1_DOUBLINGS):
+        more = (i < s)[..., None, None]
+        P, E = jnp.where(more, 0.5 * P @ (E + eye), P), jnp.where(more, E @ E, E)
+    return P, E
 
 
 def safe_reciprocal(m, scale):
