@@ -27,6 +27,7 @@ BAD = {  # expected trailing shape -> (a wrong input, the shape string it must r
     "(..., N, 4)": (np.zeros(3), "(3,)"),
     "(..., 6)": (np.zeros((2, 3)), "(2, 3)"),
     "(..., 4, 4)": (np.zeros((3, 3)), "(3, 3)"),
+    "(..., 7)": (np.zeros((2, 6)), "(2, 6)"),
     "(..., T, 3)": (np.zeros(3), "(3,)"),
 }
 
@@ -411,6 +412,10 @@ FLAG_CASES = [
     ("so3_right_jacobian", (V3,), "degrees"),
     ("so3_left_jacobian_inv", (V3,), "degrees"),
     ("so3_right_jacobian_inv", (V3,), "degrees"),
+    ("so3_exp", (V3,), "degrees"),
+    ("so3_log", (M3,), "degrees"),
+    ("so2_exp", (0.3,), "degrees"),
+    ("so2_log", (M2,), "degrees"),
     ("quat_kinematics_matrix", (V3,), "degrees"),
     ("quat_derivative", (V4, V3), "degrees"),
     ("integrate_angular_velocity", (V4, np.zeros((2, 3)), 0.1), "degrees"),

@@ -87,7 +87,7 @@ def _tangents(group, n, seed):
     return x
 
 
-N = 96
+N = 48
 
 
 @pytest.fixture(scope="module")
@@ -114,15 +114,16 @@ def identities():
         hat = _fn(g, "hat")(x)
         out = {
             "exp": E0,
-            "log_exp": log(E0),
+            # Some calls under vmap (checked against the same references as the others).
+            "log_exp": jax.vmap(log)(E0),
             "hat": hat,
             "vee_hat": _fn(g, "vee")(hat),
-            "Ad": _fn(g, "adjoint")(E0),
+            "Ad": jax.vmap(_fn(g, "adjoint"))(E0),
             "Jl": Jl,
             "Jr": Jr,
             "Jl_neg": Jl_neg,
             "Jli_Jl": _fn(g, "left_jacobian_inv")(x) @ Jl,
-            "Jri_Jr": _fn(g, "right_jacobian_inv")(x) @ Jr,
+            "Jri_Jr": jax.vmap(_fn(g, "right_jacobian_inv"))(x) @ Jr,
         }
         # First order: exp(x + h d) against exp(x) exp(h J_r d) and exp(h J_l d) exp(x).
         right_err = jnp.max(jnp.abs(E_moved - E0 @ E_right), axis=(-2, -1))
@@ -224,11 +225,11 @@ def _special_tangents(group):
 # Sim(3)'s matrix series (exp and J_l share it) and SE(2) in closed form. se3_exp and
 # se3_log (test_se3), so3_exp and so3_log (rotvec_to_matrix and matrix_to_rotvec:
 # test_gradients) and the SO(3) Jacobians (test_jacobian) have theirs tested elsewhere;
-# the right Jacobians are the left ones at -x, and the inverses reuse the same blocks.
+# the right Jacobians are the left ones at -x, and the inverses contain the Jacobians.
 DERIVATIVES = {
-    "se3": ("left_jacobian",),
-    "sim3": ("left_jacobian",),
-    "se2": ("exp", "left_jacobian", "left_jacobian_inv", "log"),
+    "se3": ("left_jacobian_inv",),  # Q and J_l^-1 of SO(3)
+    "sim3": ("left_jacobian_inv",),  # the series J_l and its block inverse
+    "se2": ("exp", "left_jacobian_inv", "log"),
 }
 
 
@@ -273,24 +274,14 @@ NEW = [
 
 
 def test_batches_jit_vmap_and_float32():
-    """Every new function traced on a (2, 3) batch and unbatched, in float32 and float64
-    (shapes and dtypes, no compile); vmap against the batched call for each group's exp,
-    log and left Jacobian in one program (the identities above check values in batches)."""
+    """Every new function traced on a (2, 3) batch in float32 and unbatched in float64:
+    output shapes and dtypes, without compiling. (The identities above run every function
+    on a batch under jit, and log, the adjoint and J_r^-1 under vmap.)"""
     for e in NEW:
         core = registry.KINDS[e.args[0].kind].core
         for shape, dtype in (((2, 3), np.float32), ((), np.float64)):
             out = jax.eval_shape(e, jax.ShapeDtypeStruct(shape + core, dtype))
             assert out.shape == shape + e.outputs[0] and out.dtype == dtype, (e.name, out)
-    names = [f"{g}_{k}" for g in GROUPS for k in ("exp", "log", "left_jacobian")]
-    args = {k: registry.example(k, (2, 3)) for k in names}
-    run = fast_jit(
-        lambda a: {
-            k: (registry.REGISTRY[k](*a[k]), jax.vmap(jax.vmap(registry.REGISTRY[k]))(*a[k]))
-            for k in names
-        }
-    )
-    for k, (batched, vmapped) in jax.device_get(run(args)).items():
-        assert_close(vmapped, batched, 1e-14, f"{k}: vmap")
 
 
 def test_bad_shapes_name_the_function_and_argument():

@@ -458,6 +458,20 @@ SERIES = {
         (2, 8, 64),
     ),
     "half_cot": (_half_cot, _safe.half_cot_term, 6.25, (2, 32, 128)),
+    "cos_fourth": (
+        lambda u: (u / 2 + M.cos(M.sqrt(u)) - 1) / u**2,
+        _safe.cos_fourth_term,
+        16.0,
+        (4, 32, 128),
+    ),
+    "sin_fifth": (
+        lambda u: (
+            (2 * M.sqrt(u) - 3 * M.sin(M.sqrt(u)) + M.sqrt(u) * M.cos(M.sqrt(u))) / (2 * u**2.5)
+        ),
+        _safe.sin_fifth_term,
+        16.0,
+        (4, 32, 128),
+    ),
     "atan_ratio": (
         lambda u: 2 * M.atan(M.sqrt(u)) / M.sqrt(u),
         lambda u: _safe.atan_ratio(u, jnp.ones_like(u)),
@@ -473,6 +487,8 @@ AT_ZERO = {
     "one_minus_cos": (1 / 2, -1 / 24, 1 / 720),
     "theta_minus_sin": (1 / 6, -1 / 120, 1 / 5040),
     "half_cot": (1 / 12, 1 / 720, 1 / 30240),
+    "cos_fourth": (1 / 24, -1 / 720, 1 / 40320),
+    "sin_fifth": (1 / 120, -2 / 5040, 3 / 362880),
     "atan_ratio": (2, -2 / 3, 2 / 5),
 }
 

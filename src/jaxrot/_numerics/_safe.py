@@ -328,7 +328,8 @@ def cos_fourth_term(theta2):
 
     def exact(t2):
         s = sin(0.5 * jnp.sqrt(t2))
-        return (0.5 * t2 - 2.0 * s * s) / (t2 * t2)
+        # Divided by t2 twice: t2 * t2 overflows float32 from t2 = 2e19.
+        return (0.5 - 2.0 * s * s / t2) / t2
 
     return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
 
@@ -344,7 +345,7 @@ def sin_fifth_term(theta2):
     def exact(t2):
         t = jnp.sqrt(t2)
         s, c = sincos(t)
-        return (2.0 * t - 3.0 * s + t * c) / (2.0 * t2 * t2 * t)
+        return (2.0 - 3.0 * s / t + c) / t2 / (2.0 * t2)
 
     return series_or_exact(theta2, lambda t2: _horner(coefficients, t2), exact, threshold=switch)
 
@@ -352,8 +353,8 @@ def sin_fifth_term(theta2):
 # phi_1(M) = sum_k M^k / (k + 1)! by Taylor series and scaling and squaring, unrolled: no
 # while loop, no cond and no LAPACK call. jax.scipy.linalg.expm (a scan over conds after a
 # solve) hung XLA:CPU now and then in large programs compiled with the suite's options.
-_PHI1_TERMS = 16  # |X| <= 1/2 after scaling: 2^-16 / 17! < 1e-20
-_PHI1_DOUBLINGS = 12  # up to |X| = 2^11 before scaling
+_PHI1_TERMS = 14  # |X| <= 1/2 after scaling: the first term left out, 2^-15 / 16!, < 2e-18
+_PHI1_DOUBLINGS = 9  # up to |X| = 256 before scaling
 
 
 def phi1_and_exp(M, size):
@@ -363,11 +364,12 @@ def phi1_and_exp(M, size):
     `size` (shape `M.shape[:-2]`) bounds the part of |M| that the series has to converge
     for: |M| itself, or less where M = D + N with N nilpotent and only the terms linear
     in N matter (the rho blocks of the Sim(3) adjoint, whose series converge with D's).
-    M is scaled by 2^-s to |X| <= 1/2, where a Taylor series of 16 terms is exact to
+    M is scaled by 2^-s to |X| <= 1/2, where a Taylor series of 15 terms is exact to
     rounding, and doubled back s times by phi_1(2X) = phi_1(X) (exp(X) + I) / 2,
     exp(2X) = exp(X)^2 (Higham 2008, "Functions of Matrices", sec. 10.7; Skaflestad and
     Wright 2009, "The scaling and modified squaring method for matrix functions related
-    to the exponential"). Accurate for `size` up to 2^11.
+    to the exponential"). Accurate for `size` up to 256 (beyond, fewer digits: exp(256)
+    is 1e111, and the Sim(3) scales it serves are far inside).
     """
     n = M.shape[-1]
     eye = jnp.broadcast_to(jnp.eye(n, dtype=M.dtype), M.shape)
