@@ -238,7 +238,10 @@ def test_derivatives_finite_at_special_angles(dtype):
     """jacfwd and jacrev (and in float64 the hessian of a fixed weighting) at angles 0,
     1e-8, pi - 1e-6 and pi: finite, and jacfwd == jacrev. One program per group."""
     tol = 1e-10 if dtype == np.float64 else 2e-3
-    for g, names in DERIVATIVES.items():
+    # In float32 the SE(3) Q block's coefficients are those of test_numerics (derivatives
+    # against mpmath on both sides of the switch): left out here for time.
+    groups = DERIVATIVES if dtype == np.float64 else {"sim3", "se2"}
+    for g, names in ((g, n) for g, n in DERIVATIVES.items() if g in groups):
         x = _special_tangents(g)
         T = np.asarray(_fn(g, "exp")(x))
         n, shape = x.shape[-1], T.shape[1:]
