@@ -1,9 +1,9 @@
 """The child of `test_float32_lane`: run with JAX_ENABLE_X64=0 (the users' default), as
 `python -m tests.float32_lane_child`. Calls every registry function on its example
-arguments given as Python lists and floats and as float32 arrays, the traceable ones all
-in one jitted program, and prints one JSON report: per function and way of passing the
-arguments, the output leaves (dtype, shape, values; complex ones as [re, im] pairs) or
-the error.
+arguments given as Python lists and floats and as float32 arrays, the traceable ones in
+jitted programs of `registry.CHUNK` functions, and prints one JSON report: per function
+and way of passing the arguments, the output leaves (dtype, shape, values; complex ones
+as [re, im] pairs) or the error.
 """
 
 import json
@@ -54,18 +54,22 @@ def main():
         way: {e.name: tuple(conv(a) for a in registry.example(e)) for e in registry.ENTRIES}
         for way, conv in ways.items()
     }
-    traced = [e for e in registry.ENTRIES if e.jit]
-
-    def run_traced(args):
-        return {way: {e.name: e(*args[way][e.name]) for e in traced} for way in ways}
-
     try:
         jax.jit(lambda x: x + 1, compiler_options=FAST)(1.0)
         options = FAST
     except Exception:  # an XLA without these options
         options = None
-    traced_args = {way: {e.name: args[way][e.name] for e in traced} for way in ways}
-    out = jax.device_get(jax.jit(run_traced, compiler_options=options)(traced_args))
+    # programs of registry.CHUNK functions each (cheaper to compile than one of all)
+    out = {way: {} for way in ways}
+    for chunk in registry.chunks(e for e in registry.ENTRIES if e.jit):
+
+        def run_traced(args, chunk=chunk):
+            return {way: {e.name: e(*args[way][e.name]) for e in chunk} for way in ways}
+
+        chunk_args = {way: {e.name: args[way][e.name] for e in chunk} for way in ways}
+        res = jax.device_get(jax.jit(run_traced, compiler_options=options)(chunk_args))
+        for way in ways:
+            out[way].update(res[way])
     report = {}
     for way in ways:
         for e in registry.ENTRIES:

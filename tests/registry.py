@@ -591,3 +591,16 @@ def call(fn, name: str, args, **options):
     """`fn` (the public function `name`, or a wrapper of it) on the registry-ordered `args`."""
     positional, named = REGISTRY[name].split(list(args))
     return fn(*positional, **named, **options)
+
+
+#: Traceable entries per compiled program where the suite runs them all (the float32
+#: lane): XLA's compile time grows faster than the program, so a program per eight
+#: entries compiled the whole registry in 31-34 against 43 CPU-s as one program, at
+#: half the memory (132 entries, 2026-12-24).
+CHUNK = 8
+
+
+def chunks(entries, size: int = CHUNK):
+    """`entries` in consecutive lists of at most `size`."""
+    entries = list(entries)
+    return [entries[i : i + size] for i in range(0, len(entries), size)]

@@ -36,11 +36,12 @@ DTYPES = {"float": "float32", "bool": "bool", "int": "int32", "complex": "comple
 
 def _float64_results():
     """registry.leaves of every function on its example arguments, in float64 (x64 on):
-    the traceable ones in one program."""
-    traced = [e for e in registry.ENTRIES if e.jit]
+    the traceable ones in programs of `registry.CHUNK` functions."""
     args = {e.name: registry.example(e) for e in registry.ENTRIES}
-    run = fast_jit(lambda a: {e.name: e(*a[e.name]) for e in traced})
-    out = jax.device_get(run({e.name: args[e.name] for e in traced}))
+    out = {}
+    for chunk in registry.chunks(e for e in registry.ENTRIES if e.jit):
+        run = fast_jit(lambda a, chunk=chunk: {e.name: e(*a[e.name]) for e in chunk})
+        out.update(jax.device_get(run({e.name: args[e.name] for e in chunk})))
     return {
         e.name: registry.leaves(out[e.name] if e.jit else e(*args[e.name]))
         for e in registry.ENTRIES
