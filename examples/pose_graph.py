@@ -11,7 +11,8 @@ are wrong loop closures (random rotations and translations). We estimate every p
 - with the L2 loss on the inlier edges only (an oracle, for reference),
 
 print a table of the rotation and position errors against the truth, count the edges that
-`jaxrot.synchronization_residuals` flags, and save a figure of the trajectories.
+`jaxrot.synchronization_residuals` flags, and save a figure of the trajectories. SciPy
+(float64) builds the scene, chains the odometry and scores the results; jaxrot solves.
 
 Conventions: `synchronize_poses` estimates absolute transforms with
 `relative[e] = T_j * T_i.inv()` for edge (i, j), fixed by T_0 = I. Here T_i is the
