@@ -69,6 +69,6 @@ def test_optax_cameras_example_runs(tmp_path):
     assert adam < 0.5 and ls < 0.5, stdout  # 0.2 deg of noise on 40 directions per camera
     assert "least_squares: successful" in stdout
     gap = float(next(x for x in lines if x.startswith("adam vs least_squares")).split()[-2])
-    assert gap < 1e-2, stdout  # the two optimisers reach the same minimum
+    assert gap < 1e-3, stdout  # the two optimisers reach the same minimum (docs: a thousandth)
     on_group = float(next(x for x in lines if x.startswith("adam's result")).split()[-1])
     assert on_group < 1e-12, stdout

@@ -273,3 +273,17 @@ def test_bad_input_raises_value_errors_naming_the_argument():
         manifold.least_squares(_rotation_residuals, x0, data, max_steps=0)
     with pytest.raises(ValueError, match=r"least_squares: `perturbation`"):
         manifold.least_squares(_rotation_residuals, x0, data, perturbation="middle")
+
+
+def test_covariance_is_nan_when_underdetermined():
+    """Fewer residuals than unknowns (m = 2 < n = 3): J^T J is singular, so the covariance
+    is NaN (not the pseudo-inverse), while the solve itself succeeds."""
+    res = manifold.least_squares(
+        lambda x, a: jnp.stack([x[0] - 1.0, x[1] + x[2] - 2.0]),
+        jnp.zeros(3),
+        covariance=True,
+    )
+    assert bool(res.converged), res.status
+    assert_close(res.value[0], 1.0, 1e-9)
+    assert_close(res.value[1] + res.value[2], 2.0, 1e-9)
+    assert res.covariance.shape == (3, 3) and bool(jnp.all(jnp.isnan(res.covariance)))

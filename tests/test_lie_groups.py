@@ -338,3 +338,12 @@ def test_so2_and_small_identities():
     assert_close(out["so3_adjoint"], out["so3"][0], 0.0, "so3_adjoint(R) == R")
     assert_close(*out["sim3"], 1e-14, "sim3_exp(rho, phi, 0) == se3_exp(rho, phi)")
     assert_close(out["sim3_log"], sim, 1e-12, "sim3_log of a rigid transform")
+    # the bad-value rule: a NaN angle or matrix gives NaN, not the constant 1
+    bad = np.array([np.nan, 1.0])
+    for s in ("left", "right"):
+        for i in ("", "_inv"):
+            out = np.asarray(getattr(jaxrot, f"so2_{s}_jacobian{i}")(bad))
+            assert np.isnan(out[0]) and out[1] == 1.0, (s, i, out)
+    nan_matrix = np.stack([np.full((2, 2), np.nan), np.eye(2)])
+    out = np.asarray(jaxrot.so2_adjoint(nan_matrix))
+    assert np.isnan(out[0]) and out[1] == 1.0, out

@@ -124,14 +124,16 @@ def so2_adjoint(R: RealArrayLike) -> Float[Array, "*batch"]:
 
     **Returns:**
 
-    Ones, shape `(...)`.
+    Ones, shape `(...)` (NaN where the input is not finite).
     """
     R = float_input("so2_adjoint", "R", R, (2, 2))
-    return jnp.ones_like(R[..., 0, 0])
+    # 1, but NaN where the input is not finite (the bad-value rule)
+    return jnp.where(jnp.all(jnp.isfinite(R), axis=(-2, -1)), 1.0, jnp.nan).astype(R.dtype)
 
 
 def _so2_one(fn: str, theta):
-    return jnp.ones_like(float_input(fn, "theta", theta))
+    theta = float_input(fn, "theta", theta)
+    return jnp.where(jnp.isfinite(theta), 1.0, jnp.nan).astype(theta.dtype)
 
 
 def so2_left_jacobian(theta: RealArrayLike) -> Float[Array, "*batch"]:
@@ -145,7 +147,7 @@ def so2_left_jacobian(theta: RealArrayLike) -> Float[Array, "*batch"]:
 
     **Returns:**
 
-    Ones, shape `(...)`.
+    Ones, shape `(...)` (NaN where the input is not finite).
     """
     return _so2_one("so2_left_jacobian", theta)
 
@@ -161,7 +163,7 @@ def so2_right_jacobian(theta: RealArrayLike) -> Float[Array, "*batch"]:
 
     **Returns:**
 
-    Ones, shape `(...)`.
+    Ones, shape `(...)` (NaN where the input is not finite).
     """
     return _so2_one("so2_right_jacobian", theta)
 
@@ -177,7 +179,7 @@ def so2_left_jacobian_inv(theta: RealArrayLike) -> Float[Array, "*batch"]:
 
     **Returns:**
 
-    Ones, shape `(...)`.
+    Ones, shape `(...)` (NaN where the input is not finite).
     """
     return _so2_one("so2_left_jacobian_inv", theta)
 
@@ -193,7 +195,7 @@ def so2_right_jacobian_inv(theta: RealArrayLike) -> Float[Array, "*batch"]:
 
     **Returns:**
 
-    Ones, shape `(...)`.
+    Ones, shape `(...)` (NaN where the input is not finite).
     """
     return _so2_one("so2_right_jacobian_inv", theta)
 

@@ -224,7 +224,8 @@ def _covariance(s, vt, r, *, scale):
     where J is rank-deficient to rounding or r is not finite. The Gauss-Newton
     covariance of a least-squares estimate (Nocedal and Wright 2006, sec. 10.3; the
     sigma^2 scaling as Bates and Watts 1988, sec. 2.3)."""
-    m, n = r.shape[0], vt.shape[0]
+    # n from V's columns: with full_matrices=False, vt has min(m, n) rows
+    m, n = r.shape[0], vt.shape[1]
     eps = jnp.finfo(s.dtype).eps
     ok = (s[-1] > max(m, n) * eps * s[0]) & jnp.all(jnp.isfinite(r)) if m >= n else False
     cov = (vt.T / (s * s)[None, :]) @ vt
