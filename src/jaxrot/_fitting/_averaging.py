@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from .._numerics._safe import guarded, half_cot_term
 from .._numerics._tolerances import eps
-from .._representations._linalg import _cross, skew
+from .._representations._linalg import _cross, _inv3, skew
 from .._representations._quaternion import (
     _canonical,
     _conj,
@@ -93,14 +93,6 @@ def _refine(kind, iterations, loss, x0, q, w, c):
     return _iterate(kind, iterations, loss, x0, q, w, c)[0]
 
 
-def _solve3(a, b):
-    """a^-1 b for a 3x3 `a` by the adjugate (columns a_k: the rows of adj(a) are the
-    cross products of pairs), cheaper to compile and to transpose than an LU solve."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    rows = jnp.stack([_cross(a1, a2), _cross(a2, a0), _cross(a0, a1)])
-    return rows @ b / jnp.dot(a0, rows[0])
-
-
 def _tangent_of_samples(q, dq):
     r"""$\tau_i = 2\,\mathrm{vec}(q_i^{-1} dq_i)$: the perturbation $dq_i$ of a sample as
     the right tangent $q_i \exp(\tau_i)$ (its radial part, a change of $|q_i|$, does not
@@ -146,7 +138,7 @@ def _refine_jvp(kind, iterations, loss, primals, tangents):
     dv = tau + jnp.sum((0.5 * s + h * s2) * tau[:, None, :], axis=-1)
     force = jnp.sum(jnp.sum(m * dv[:, None, :], axis=-1) + off * da[:, None], axis=0)
     if kind != "median":
-        d_eps = _solve3(hess, force)
+        d_eps = _inv3(hess) @ force
     else:
         # The L1 median at a sample: delta(x) is not differentiable there (its Weiszfeld
         # weight w_j/r_j is unbounded) and the median stays on the sample while
@@ -158,7 +150,7 @@ def _refine_jvp(kind, iterations, loss, primals, tangents):
         total = jnp.sum(w_on)
         pinned = total > 0
         follow = jnp.sum(w_on[:, None] * dv, axis=0) / guarded(pinned, lambda t: t, total, 1.0)
-        free = guarded(~pinned, lambda m: _solve3(m, force), hess, 0.0, safe=eye[0])
+        free = guarded(~pinned, lambda m: _inv3(m) @ force, hess, 0.0, safe=eye[0])
         d_eps = jnp.where(pinned, follow, free)
     dx = _product(x, jnp.concatenate([jnp.zeros(1, x.dtype), 0.5 * d_eps]))
     return x, dx

@@ -80,10 +80,7 @@ def se3_exp(tangent: RealArrayLike) -> Float[Array, "*batch 4 4"]:
 
     Homogeneous transforms `[[R, t], [0, 0, 0, 1]]`, shape `(..., 4, 4)`.
     """
-    xi = float_input("se3_exp", "tangent", tangent, (6,))
-    dtype = xi.dtype
-    xi = xi.astype(compute_dtype(dtype))
-    rho, phi = xi[..., :3], xi[..., 3:]
+    rho, phi, dtype = _tangent("se3_exp", tangent)
     T = _homogeneous(rotvec_to_matrix(phi), _se3_exp_translation(phi, rho))
     return T.astype(dtype)
 

@@ -19,12 +19,11 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._numerics._arrays import stack
 from .._numerics._checks import RealArrayLike, float_input
 from .._numerics._safe import phi1_and_exp
 from .._numerics._tolerances import compute_dtype
 from .._representations._axis_angle import matrix_to_rotvec, rotvec_to_matrix
-from .._representations._linalg import _cross, skew, vee
+from .._representations._linalg import _inv3, skew, vee
 from ._se3 import _blocks, _homogeneous
 from ._so3 import so3_left_jacobian_inv
 
@@ -43,15 +42,6 @@ def _size(phi, sigma):
 def _W(phi, sigma):
     """W = sum_k A^k / (k + 1)! = int_0^1 exp(u A) du (Eade 2013)."""
     return phi1_and_exp(_phi_sigma_matrix(phi, sigma), _size(phi, sigma))[0]
-
-
-def _inv3(M):
-    """The inverse of 3x3 matrices by the adjugate: rows c1 x c2, c2 x c0, c0 x c1 over
-    det = c0 . (c1 x c2), c_i the columns (no LAPACK call)."""
-    c0, c1, c2 = M[..., :, 0], M[..., :, 1], M[..., :, 2]
-    rows = (_cross(c1, c2), _cross(c2, c0), _cross(c0, c1))
-    det = jnp.sum(c0 * rows[0], axis=-1)[..., None, None]
-    return stack(rows, -2) / det
 
 
 def _sim3_tangent(fn: str, tangent):

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from .._representations._axis_angle import quat_to_rotvec, rotvec_to_quat
-from .._representations._linalg import _cross
+from .._representations._linalg import _inv3
 from .._representations._quaternion import quat_canonicalize, quat_conjugate, quat_multiply
 from ._so3 import so3_right_jacobian, so3_right_jacobian_inv
 
@@ -45,16 +45,6 @@ def _jr_derivative_term(v, v_dot):
     """
     _, d = jax.jvp(lambda x: _matvec(so3_right_jacobian(x), v_dot), (v,), (v_dot,))
     return d
-
-
-def _inv3(M):
-    """The inverse of 3x3 matrices (..., 3, 3) by cofactors: M C = det(M) I for C of
-    columns r1 x r2, r2 x r0, r0 x r1 (r_i the rows). Elementwise, so cheap to compile;
-    accurate here, where every block inverted is well conditioned (see below)."""
-    r0, r1, r2 = M[..., 0, :], M[..., 1, :], M[..., 2, :]
-    c = jnp.stack([_cross(r1, r2), _cross(r2, r0), _cross(r0, r1)], axis=-1)
-    det = jnp.sum(r0 * c[..., 0], axis=-1)
-    return c / det[..., None, None]
 
 
 def _block_tridiagonal_factor(L, D, U):

@@ -113,10 +113,6 @@ def _plus_tree(fn: str, name: str, x, delta, perturbation: str = "right"):
     )
 
 
-def _rplus_tree(fn: str, name: str, x, delta):
-    return _plus_tree(fn, name, x, delta)
-
-
 def _minus_tree(fn: str, y, x, perturbation: str = "right"):
     left = _check_perturbation(fn, perturbation) == "left"
     return jax.tree_util.tree_map(lambda b, a: _minus_leaf(fn, b, a, left), y, x, is_leaf=_is_group)
@@ -147,7 +143,7 @@ def rplus(x: PyTree, delta: PyTree) -> PyTree:
 
     A pytree of the structure of `x`, each leaf of its shape.
     """
-    return _rplus_tree("manifold.rplus", "delta", x, delta)
+    return _plus_tree("manifold.rplus", "delta", x, delta)
 
 
 def retract(x: PyTree, delta: PyTree, *, perturbation: str = "right") -> PyTree:

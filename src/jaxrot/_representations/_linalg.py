@@ -27,6 +27,17 @@ def _cross(a, b):
     return stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], -1)
 
 
+def _inv3(M):
+    """The inverse of 3x3 matrices `(..., 3, 3)` by the adjugate: its rows are c1 x c2,
+    c2 x c0, c0 x c1 (c_i the columns of M), over det M = c0 . (c1 x c2). Elementwise, no
+    LAPACK call: cheap to compile and to transpose; for well-conditioned matrices (the
+    Jacobian blocks and the small Hessians of the callers)."""
+    c0, c1, c2 = M[..., :, 0], M[..., :, 1], M[..., :, 2]
+    rows = (_cross(c1, c2), _cross(c2, c0), _cross(c0, c1))
+    det = jnp.sum(c0 * rows[0], axis=-1)[..., None, None]
+    return stack(rows, -2) / det
+
+
 def skew(x: RealArrayLike) -> Float[Array, "*batch 3 3"]:
     r"""The skew-symmetric matrix $S_x$ of a 3-vector, the cross product as a matrix.
 
