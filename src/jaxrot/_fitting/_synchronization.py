@@ -30,7 +30,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .._numerics._safe import safe_sqrt
+from .._numerics._safe import guarded, safe_sqrt
 from .._numerics._tolerances import eps
 from .._representations._linalg import polar_rotation
 from .._representations._quaternion import (
@@ -117,16 +117,24 @@ def _pcg(matvec, b, inv_diag, rtol, max_steps, atol=0.0):
         x, r, z, p, rz, k = s
         ap = matvec(p)
         pap = dot(p, ap)
-        alpha = jnp.where(pap > 0, rz / jnp.where(pap > 0, pap, 1.0), 0.0)
+        alpha = guarded(pap > 0, lambda d: rz / d, pap, 0.0)
         x = x + alpha * p
         r = r - alpha * ap
         z = inv_diag * r
         rz_new = dot(r, z)
-        beta = jnp.where(rz > 0, rz_new / jnp.where(rz > 0, rz, 1.0), 0.0)
+        beta = guarded(rz > 0, lambda d: rz_new / d, rz, 0.0)
         return x, r, z, z + beta * p, rz_new, k + 1
 
     x, *_, k = jax.lax.while_loop(cond, step, state)
     return x, k
+
+
+def _jacobi(deg, mask):
+    """The Jacobi preconditioner of a weighted Laplacian: 1/deg on the nodes of `mask`
+    (node-first, `deg` broadcast over its trailing axes), 1 elsewhere and at nodes
+    without edges."""
+    d = deg.reshape(deg.shape + (1,) * (mask.ndim - 1))
+    return guarded(mask & (d > 0), lambda v: 1.0 / v, d, 1.0)
 
 
 def _solve_spd(matvec, b, inv_diag, rtol, max_steps, atol):
@@ -171,7 +179,7 @@ def spectral_init(Rm, w, src, dst, n, nodes):
     """Rotation matrices `(N, 3, 3)` of the spectral relaxation and the number of
     subspace-iteration steps."""
     deg = _sum_at(w, src, n) + _sum_at(w, dst, n)
-    inv_sqrt = jnp.where(nodes & (deg > 0), jax.lax.rsqrt(jnp.where(deg > 0, deg, 1.0)), 0.0)
+    inv_sqrt = guarded(nodes & (deg > 0), jax.lax.rsqrt, deg, 0.0)
     scale = inv_sqrt[:, None, None]
 
     def shifted(Y):
@@ -223,9 +231,7 @@ def chordal_init(Rm, w, src, dst, n, nodes):
 
     anchor = jnp.zeros((n, 3, 3), Rm.dtype).at[0].set(jnp.eye(3, dtype=Rm.dtype))
     b = jnp.where(free, -laplacian(anchor), 0.0)
-    inv_diag = jnp.where(
-        free & (deg[:, None, None] > 0), 1.0 / jnp.where(deg > 0, deg, 1.0)[:, None, None], 1.0
-    )
+    inv_diag = _jacobi(deg, free)
     rtol, _ = _tolerances(Rm.dtype)
     X, steps = _pcg(reduced, b, inv_diag, rtol, MAX_CG_STEPS)
     X = jnp.where(nodes[:, None, None], X + anchor, jnp.eye(3, dtype=Rm.dtype))
@@ -248,9 +254,7 @@ def _laplacian_solve(w, src, dst, n, free, g):
         flow = w[:, None] * (d0[src] - d0[dst])
         return jnp.where(mask, _sum_at(flow, src, n) - _sum_at(flow, dst, n), d)
 
-    inv_diag = jnp.where(
-        mask & (deg[:, None] > 0), 1.0 / jnp.where(deg > 0, deg, 1.0)[:, None], 1.0
-    )
+    inv_diag = _jacobi(deg, mask)
     rtol, _ = _tolerances(w.dtype)
     # Converged: a gradient at rounding level (residuals of a few eps) needs no step.
     atol = 8.0 * eps(w.dtype) * jnp.sum(w)
