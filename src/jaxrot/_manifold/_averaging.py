@@ -8,7 +8,13 @@ import jax.numpy as jnp
 
 from .._fitting._averaging import DEFAULT_ITERATIONS, METHODS, average_quats
 from .._fitting._losses import LOSSES
-from .._numerics._checks import RealArrayLike, _fmt_shape, common_float, float_input
+from .._numerics._checks import (
+    RealArrayLike,
+    _fmt_shape,
+    broadcast_to_shape,
+    common_float,
+    float_input,
+)
 from .._objects._rotation import Rotation
 
 _FN = "average_rotations"
@@ -102,18 +108,10 @@ def average_rotations(
     if weights is None:
         w = jnp.ones(shape, q.dtype)
     else:
-        w = float_input(_FN, "weights", weights)
-        try:
-            full = jnp.broadcast_shapes(shape, tuple(w.shape))
-        except ValueError:
-            full = None
-        if full != shape:
-            raise ValueError(
-                f"{_FN}: argument `weights` must broadcast to the rotations' shape "
-                f"{_fmt_shape(shape)}, got {_fmt_shape(tuple(w.shape))}"
-            )
-        q, w = common_float(q, w)
-        w = jnp.broadcast_to(w, shape)
+        q, w = common_float(q, float_input(_FN, "weights", weights))
+        w = broadcast_to_shape(
+            _FN, "weights", w, shape, f"broadcast to the rotations' shape {_fmt_shape(shape)}"
+        )
     n = shape[-1]
 
     def one(qi, wi):

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numbers
 
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
 
 from .._fitting._losses import LOSSES
@@ -17,7 +16,13 @@ from .._fitting._synchronization import (
     synchronize,
     synchronize_translations,
 )
-from .._numerics._checks import RealArrayLike, _fmt_shape, common_float, float_input
+from .._numerics._checks import (
+    RealArrayLike,
+    _fmt_shape,
+    broadcast_to_shape,
+    common_float,
+    float_input,
+)
 from .._numerics._safe import safe_norm
 from .._objects._rigid_transform import RigidTransform
 from .._objects._rotation import Rotation
@@ -71,18 +76,8 @@ def _problem(fn, edges, q, num_nodes, weights, init, iterations, loss, loss_scal
     if weights is None:
         w = jnp.ones((n_edges,), q.dtype)
     else:
-        w = float_input(fn, "weights", weights)
-        try:
-            full = np.broadcast_shapes(tuple(w.shape), (n_edges,))
-        except ValueError:
-            full = None
-        if full != (n_edges,):
-            raise ValueError(
-                f"{fn}: argument `weights` must have shape (E,) = ({n_edges},), got "
-                f"{_fmt_shape(tuple(w.shape))}"
-            )
-        q, w = common_float(q, w)
-        w = jnp.broadcast_to(w, (n_edges,))
+        q, w = common_float(q, float_input(fn, "weights", weights))
+        w = broadcast_to_shape(fn, "weights", w, (n_edges,), f"have shape (E,) = ({n_edges},)")
     c = None if loss_scale is None else float_input(fn, "loss_scale", loss_scale).astype(q.dtype)
     if c is not None and c.shape != ():
         raise ValueError(f"{fn}: argument `loss_scale` must be a scalar, got {_fmt_shape(c.shape)}")

@@ -132,6 +132,19 @@ def check_broadcast(fn: str, names: tuple[str, ...], *batch_shapes):
         raise ValueError(f"{fn}: batch shapes do not broadcast: {got}") from None
 
 
+def broadcast_to_shape(fn: str, name: str, x, shape: tuple[int, ...], expected: str):
+    """`x` broadcast to exactly `shape` (it may have fewer or size-1 axes, never more or
+    other ones), else a trace-time `ValueError`: "{fn}: argument `{name}` must
+    {expected}, got (shape of x)"."""
+    try:
+        full = np.broadcast_shapes(tuple(x.shape), tuple(shape))
+    except ValueError:
+        full = None
+    if full != tuple(shape):
+        raise ValueError(f"{fn}: argument `{name}` must {expected}, got {_fmt_shape(x.shape)}")
+    return jnp.broadcast_to(x, shape)
+
+
 def broadcast_batch(fn: str, names: tuple[str, ...], xs, core_ndims: tuple[int, ...]):
     """Broadcast arrays to their common batch shape, explicitly (jaxrot relies on no
     implicit rank promotion): `xs[i]` keeps its last `core_ndims[i]` axes (4 for a
