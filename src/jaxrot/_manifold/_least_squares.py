@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from .._fitting._linear_solve import dense_qr
+from .._fitting._solve import _solve_dtype as _fit_solve_dtype
 from .._fitting._status import FitStatus, status_from_optimistix
 from .._numerics._checks import Flag, Tolerance, _fmt_shape, check_flag, check_tolerance
 from .._numerics._safe import safe_reciprocal
@@ -170,13 +171,10 @@ def _as_float_arrays(x):
 
 
 def _solve_dtype(dtype):
-    """The dtype of the solve: float32 for half precision (no kernels), and float64 for
-    float32 when `jax_enable_x64` is on. Workaround (optimistix 0.1.0, as `fit_rotation`):
-    its trust-region searches start from a default-dtype step size, so a float32 problem
-    breaks lineax's structure check once x64 is on."""
-    x64 = jnp.result_type(float) == jnp.float64
-    dtype = compute_dtype(dtype)
-    return jnp.dtype(jnp.float64) if dtype == jnp.float32 and x64 else dtype
+    """The dtype of the solve: float32 for half precision (no kernels), then
+    `fit_rotation`'s optimistix 0.1.0 workaround (float32 solved in float64 when
+    `jax_enable_x64` is on)."""
+    return jnp.dtype(_fit_solve_dtype(compute_dtype(dtype)))
 
 
 def _cast(x, dtype):
