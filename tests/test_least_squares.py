@@ -200,14 +200,19 @@ def test_other_solvers_and_the_recentring_limit():
 
     near, far = start(START_ANGLES[:2]), start(START_ANGLES)
     data = (src[:, None], dst)  # residuals of shape (7, 4, 3)
-    res = manifold.least_squares(
-        _rotation_residuals,
-        far,
-        data,
-        solver=optx.GaussNewton(rtol=1e-10, atol=1e-10),
-        covariance=True,
-        scale_covariance=True,
-    )
+
+    def gauss_newton(perturbation):
+        return manifold.least_squares(
+            _rotation_residuals,
+            far,
+            data,
+            solver=optx.GaussNewton(rtol=1e-10, atol=1e-10),
+            covariance=True,
+            scale_covariance=True,
+            perturbation=perturbation,
+        )
+
+    res = gauss_newton("right")
     assert bool(res.converged) and int(res.num_charts) == 2, res.status
     assert_close(res.value.as_matrix(), ref, 1e-9, "Gauss-Newton")
     skews = np.zeros((n_pts, 3, 3))
@@ -222,15 +227,7 @@ def test_other_solvers_and_the_recentring_limit():
     assert_close(res.covariance, expected, 1e-9 * np.abs(expected).max(), "scaled covariance")
     # The left chart: the same estimate, and the covariance moved by the adjoint,
     # Sigma_left = R Sigma_right R^T block by block.
-    left = manifold.least_squares(
-        _rotation_residuals,
-        far,
-        data,
-        solver=optx.GaussNewton(rtol=1e-10, atol=1e-10),
-        covariance=True,
-        scale_covariance=True,
-        perturbation="left",
-    )
+    left = gauss_newton("left")
     assert bool(left.converged), left.status
     assert_close(left.value.as_matrix(), ref, 1e-9, "Gauss-Newton, left chart")
     adjoint = scipy.linalg.block_diag(*ref)
