@@ -80,6 +80,16 @@ def cached_control(key: str) -> list[str] | None:
     return cache["internal"] if cache.get("key") == key else None
 
 
+def run_control(work: pathlib.Path, extra: list[str], key: str) -> list[str]:
+    """The items that pass with every class a placeholder (they test SciPy's internals
+    and are not counted); a full run (no `extra`) writes them to the cache."""
+    control = run(work, extra, control=True)
+    internal = sorted(i for i, o in control.items() if o == "passed")
+    if not extra:
+        CONTROL_CACHE.write_text(json.dumps({"key": key, "internal": internal}, indent=1) + "\n")
+    return internal
+
+
 def known_failures(text: str) -> list[tuple[str, str]]:
     """(pattern, reason) of each row of the table between the markers."""
     try:
@@ -169,9 +179,7 @@ def main(argv=None) -> int:
     key = control_key()
     if args.control_only:
         with tempfile.TemporaryDirectory() as tmp:
-            control = run(pathlib.Path(tmp), [], control=True)
-        internal = sorted(i for i, o in control.items() if o == "passed")
-        CONTROL_CACHE.write_text(json.dumps({"key": key, "internal": internal}, indent=1) + "\n")
+            internal = run_control(pathlib.Path(tmp), [], key)
         print(f"control run: {len(internal)} items pass without jaxrot's classes")
         return 0
     internal = None if args.rerun_control or args.keyword else cached_control(key)
@@ -180,14 +188,7 @@ def main(argv=None) -> int:
         work.mkdir(parents=True, exist_ok=True)
         result = run(work, extra, control=False)
         if internal is None:
-            control = run(work, extra, control=True)
-            # Items that pass with every class a placeholder test SciPy's internals: not
-            # counted.
-            internal = sorted(i for i, o in control.items() if o == "passed")
-            if not args.keyword:
-                CONTROL_CACHE.write_text(
-                    json.dumps({"key": key, "internal": internal}, indent=1) + "\n"
-                )
+            internal = run_control(work, extra, key)
         else:
             print(f"control run: its verdict is cached ({CONTROL_CACHE.name}, key {key[:12]})")
     result = {i: o for i, o in result.items() if i not in internal}
